@@ -471,8 +471,33 @@ def plan_batch(
         raise ValueError("settings: expected a PlannerSettings")
     if tg is None:
         tg = batch_tgraph_settings(scenes, settings)
+    if settings.planner == "rollout":
+        return _rollout_result(scenes, settings, tg, slots)
     if slots is None:
         slots = default_slots(scenes.batch_size)
     return _plan_batch_core(
         scenes, settings, tg, vfh_half_width(settings.vfh_range_deg), int(slots)
+    )
+
+
+def _rollout_result(scenes: SceneBatch, settings: PlannerSettings, tg, slots) -> BatchPlanResult:
+    """`plan_batch` of the rollout planner (Case I; `_rollout.py`): the same result type (no
+    initial plan is recorded: n_initial 0; no reveals in Case I)."""
+    from ._rollout import rollout_batch
+
+    executed, n, success = rollout_batch(
+        scenes, settings, tg, settings.rollout_width, slots=None if slots is None else slots
+    )
+    b, m = executed.shape
+    zeros = jnp.zeros((b,), jnp.int32)
+    return BatchPlanResult(
+        executed=executed,
+        n_executed=n,
+        success=success,
+        initial_plan=jnp.full((b, m), -1, jnp.int32),
+        n_initial=zeros,
+        n_revealed=zeros,
+        n_replans=jnp.maximum(n - 1, 0),
+        revealed_at=jnp.full((b, m), -1, jnp.int32),
+        step_flags=jnp.zeros((b, m), jnp.int32),
     )

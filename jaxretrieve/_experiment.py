@@ -90,20 +90,36 @@ def run_task_level_experiment(
     base: PlannerSettings = PlannerSettings(),
     batch_size: int = 4096,
     progress=None,
+    oracle: str = "always_feasible",
 ) -> list[dict]:
-    """Runs every (case, planner, replan, N) cell at task level; returns the JSON rows."""
+    """Runs every (case, planner, replan, N) cell at task level; returns the JSON rows.
+
+    `oracle="planar"` plans scene by scene (`plan_scene` with `PlanarOracle`, slow) instead of
+    `plan_batch`; the rollout planner runs in Case I only at task level (`_rollout.py`)."""
     rows = []
     for n in n_objects:
         scenes = sample_scenes(seed, instances, n)
         for case in cases:
             for planner in planners:
-                if planner != "proposed" and case == "III":
+                if planner in ("distance", "vfh") and case == "III":
                     continue  # the baselines need the target's pose (paper, Sec. V-A)
+                if planner == "rollout" and case != "I" and oracle != "planar":
+                    continue  # batched rollouts: Case I only
                 for mode in replan if planner == "proposed" else ("always",):
                     s = dataclasses.replace(base, planner=planner, case=case, replan=mode)
                     n_exec, success = [], []
                     t0 = time.perf_counter()
-                    for lo in range(0, instances, batch_size):
+                    if oracle == "planar":
+                        from ._optimal import PlanarOracle, PlanarSettings
+                        from ._planners import plan_scene
+
+                        ps = PlanarSettings(s.robot_size, s.safety_margin)
+                        runs = [
+                            plan_scene(scenes[i], s, PlanarOracle(ps)) for i in range(instances)
+                        ]
+                        n_exec.append(np.array([r.n_relocated for r in runs]))
+                        success.append(np.array([r.success for r in runs]))
+                    for lo in range(0, instances if oracle != "planar" else 0, batch_size):
                         res = plan_batch(scenes[lo : lo + batch_size], s)
                         n_exec.append(np.asarray(res.n_executed))
                         success.append(np.asarray(res.success))
@@ -123,6 +139,8 @@ def run_task_level_experiment(
                             "mean_relocated": float(k[ok].mean()) if ok.any() else None,
                             "sd_relocated": float(k[ok].std(ddof=1)) if ok.sum() > 1 else None,
                             "mean_time_s": elapsed / instances,
+                            "oracle": oracle,
+                            "fallback": s.fallback,
                             "paper_mean_relocated": paper[0] if paper else None,
                             "paper_sd_relocated": paper[1] if paper else None,
                             "paper_success_rate": paper[2] / 100 if paper else None,

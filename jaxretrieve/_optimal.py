@@ -40,7 +40,7 @@ from __future__ import annotations
 import dataclasses
 import itertools
 import math
-from functools import lru_cache, partial
+from functools import cache, partial
 
 import jax
 import jax.numpy as jnp
@@ -51,6 +51,7 @@ from ._scene import SceneBatch
 __all__ = [
     "MIN_RELOCATIONS_FORMAT",
     "MinRelocResult",
+    "PlanarOracle",
     "PlanarSettings",
     "min_relocations",
     "planar_reachable",
@@ -267,7 +268,7 @@ def planar_reachable_one(shelf, xy, radius, mask, settings: PlanarSettings):
 # ----------------------------------------------------------------------------------------------
 
 
-@lru_cache(maxsize=None)
+@cache
 def _combos(m: int, k: int) -> np.ndarray:
     """All k-subsets of range(m), (C(m, k), k) int32, lexicographic."""
     if k == 0:
@@ -488,3 +489,33 @@ def planar_reachable(
     if mask.shape != (b, m):
         raise ValueError(f"present: expected shape {(b, m)}, got {tuple(mask.shape)}")
     return _planar_batch(scenes.shelf_size, scenes.xy, scenes.radius, mask, settings)
+
+
+j_planar_reachable_one = jax.jit(planar_reachable_one, static_argnames=("settings",))
+"""Jitted one-scene `planar_reachable_one` (host planners)."""
+
+
+class PlanarOracle:
+    """Task-level motion oracle: a pick is feasible iff the hand can reach the object now in the
+    true world (`planar_reachable_one` on `state.present`), so the planners' motion-failure
+    rules (Alg. 3's edge removal, the corridor and angle widening of the baselines) act at task
+    level. Deterministic; `calls` / `failures` count the requests."""
+
+    def __init__(self, settings: PlanarSettings = PlanarSettings()):
+        self.settings = settings
+        self.calls = 0
+        self.failures = 0
+
+    def __call__(self, state, obj: int) -> bool:
+        sc = state.scene
+        self.calls += 1
+        reach = j_planar_reachable_one(
+            np.asarray(sc.shelf_size, np.float32),
+            np.asarray(sc.xy, np.float32),
+            np.asarray(sc.radius, np.float32),
+            np.asarray(state.present, bool),
+            self.settings,
+        )
+        ok = bool(np.asarray(reach)[obj])
+        self.failures += not ok
+        return ok

@@ -53,6 +53,9 @@ __all__ = [
 ]
 
 PLANNERS = ("proposed", "distance", "vfh")
+EXTRA_PLANNERS = ("rollout",)
+"""Planners beyond the paper (`_rollout.py`), accepted by `PlannerSettings`."""
+FALLBACKS = ("none", "motion")
 CASES = ("I", "II", "III")
 REPLAN_MODES = ("always", "on_change")
 VOLUME_METRICS = ("voxel", "authors")
@@ -75,6 +78,11 @@ class PlannerSettings:
         time_limit_s: per-instance limit of task and motion planning together.
         corridor_width_m, corridor_step_m: Distance baseline corridor (6 cm, +2 cm per failure).
         vfh_range_deg, vfh_range_step_deg: VFH+ angle range (90 deg, +10 deg per failure).
+        fallback: "none" (Alg. 3 as written: stop when the T-graph has no path) or "motion"
+            (then try the objects the planar oracle says are reachable, the target first, then
+            nearest to the robot, with the motion oracle; remove the first that works and
+            replan; a "fallback" event). Planners "proposed" and "rollout".
+        rollout_width: candidates scored per pick by the "rollout" planner (`_rollout.py`).
     """
 
     planner: str = "proposed"
@@ -90,17 +98,20 @@ class PlannerSettings:
     corridor_step_m: float = 0.02
     vfh_range_deg: float = 90.0
     vfh_range_step_deg: float = 10.0
+    fallback: str = "none"
+    rollout_width: int = 8
 
     def __post_init__(self):
         for name, allowed in (
-            ("planner", PLANNERS),
+            ("planner", PLANNERS + EXTRA_PLANNERS),
+            ("fallback", FALLBACKS),
             ("case", CASES),
             ("replan", REPLAN_MODES),
             ("volume_metric", VOLUME_METRICS),
         ):
             if getattr(self, name) not in allowed:
                 raise ValueError(f"{name}: expected one of {allowed}, got {getattr(self, name)!r}")
-        if self.planner != "proposed" and self.case == "III":
+        if self.planner in ("distance", "vfh") and self.case == "III":
             raise ValueError(
                 f"planner {self.planner!r} needs the target's pose: it cannot run Case III "
                 "(the paper compares the baselines in Cases I and II only)"
@@ -116,11 +127,15 @@ class PlannerSettings:
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
                 raise ValueError(f"{name}: expected a finite number > 0, got {v!r}")
+        w = self.rollout_width
+        if isinstance(w, bool) or not isinstance(w, int) or w < 1:
+            raise ValueError(f"rollout_width: expected an integer >= 1, got {w!r}")
 
 
 @dataclasses.dataclass(frozen=True)
 class Event:
-    """One planning event: kind in {"removed", "failed", "revealed", "replanned", "searched"}."""
+    """One planning event: kind in {"removed", "failed", "revealed", "replanned", "searched",
+    "fallback"} ("fallback": the object the no-dead-end fallback removed)."""
 
     kind: str
     objects: tuple[int, ...]
@@ -468,7 +483,20 @@ def _base_planner(run: _Run, initial: list[int] | None) -> PlanResult:
         initial = list(path)
     while True:
         if not path:
-            return run.result(False, initial, "no path to the target in the T-graph")
+            if run.settings.fallback != "motion":
+                return run.result(False, initial, "no path to the target in the T-graph")
+            o = _fallback_pick(run)
+            if o is None:
+                return run.result(
+                    False, initial, "no path to the target in the T-graph; fallback found no pick"
+                )
+            if o == run.target:
+                return run.result(True, initial)
+            run.sense()
+            cut[:] = False
+            _, path = run.graph_path(cut)
+            run.events.append(Event("replanned", tuple(path)))
+            continue
         if run.out_of_time():
             return run.result(False, initial, "time limit")
         o = path[0]
@@ -486,6 +514,62 @@ def _base_planner(run: _Run, initial: list[int] | None) -> PlanResult:
             cut[o] = True  # Alg. 3 line 11: drop the edge (v_R, v_o)
             _, path = run.graph_path(cut)
             run.events.append(Event("replanned", tuple(path)))
+
+
+def _fallback_pick(run: _Run) -> int | None:
+    """No dead ends: the planar-reachable objects of the model (the target first, then nearest
+    to the robot), each verified by the motion oracle; removes the first that works (a
+    "fallback" event) and returns it; None when none works (or the time is up)."""
+    from ._optimal import PlanarSettings, j_planar_reachable_one
+
+    ps = PlanarSettings(run.settings.robot_size, run.settings.safety_margin)
+    model = run.model()
+    reach = np.asarray(j_planar_reachable_one(run.shelf, run.xy, run.radius, model, ps))
+    dist = np.linalg.norm(run.xy - run.robot, axis=1)
+    order = sorted(np.flatnonzero(reach).tolist(), key=lambda i: (i != run.target, dist[i], i))
+    for o in order:
+        if run.out_of_time():
+            return None
+        if run.try_pick(o):
+            run.events.append(Event("fallback", (o,)))
+            return o
+    return None
+
+
+def _rollout_planner(run: _Run) -> PlanResult:
+    """Rollout planner (`_rollout.py`) from the run's current state (the target is known):
+    candidates best first; a motion failure drops the candidate until the next removal."""
+    from ._rollout import rollout_order
+
+    m = run.xy.shape[0]
+    cut = np.zeros(m, bool)
+    arrays = (run.shelf, run.robot, run.xy, run.radius)
+    width = run.settings.rollout_width
+    ranked = rollout_order(arrays, run.model(), run.target, cut, run.tg, width)
+    initial = [ranked[0][0]] if ranked else []
+    while True:
+        if run.out_of_time():
+            return run.result(False, initial, "time limit")
+        if not ranked:
+            if run.settings.fallback != "motion":
+                return run.result(False, initial, "no rollout reaches the target in the T-graph")
+            o = _fallback_pick(run)
+            if o is None:
+                return run.result(
+                    False, initial, "no rollout reaches the target; fallback found no pick"
+                )
+        else:
+            o = ranked[0][0]
+            if not run.try_pick(o):
+                cut[o] = True
+                ranked = [c for c in ranked if c[0] != o]
+                continue
+        if o == run.target:
+            return run.result(True, initial)
+        run.sense()
+        cut[:] = False
+        ranked = rollout_order(arrays, run.model(), run.target, cut, run.tg, width)
+        run.events.append(Event("replanned", tuple(c[0] for c in ranked)))
 
 
 def _search(run: _Run) -> PlanResult | None:
@@ -643,7 +727,8 @@ def plan_scene(
         scene: a `Scene`, or a `SceneBatch` holding one scene.
         settings: planner, case, replanning mode and geometry (`PlannerSettings`).
         oracle: motion oracle `(WorldState, object index) -> bool`; `always_feasible` is the task
-            level, `random_failure(p, seed)` injects failures.
+            level, `PlanarOracle()` the planar accessibility oracle (`_optimal.py`),
+            `random_failure(p, seed)` injects failures.
 
     Returns:
         A `PlanResult` (object indices are the scene's, target last on success).
@@ -661,6 +746,11 @@ def plan_scene(
         return _to_objects(
             _base_planner(run, None if settings.case != "III" or not run.executed else []), run
         )
+    if settings.planner == "rollout":
+        failed = _search(run)
+        if failed is not None:
+            return _to_objects(failed, run)
+        return _to_objects(_rollout_planner(run), run)
     if settings.planner == "distance":
         return _to_objects(_distance_planner(run), run)
     return _to_objects(_vfh_planner(run), run)

@@ -43,7 +43,7 @@ DEFAULT_WIDTH = 8
 
 
 def alg3_count_one(shelf, robot, xy, radius, present, target, tg: TGraphSettings):
-    """#relocated of Alg. 3 (replan always, always feasible) from `present`; FAILED on a dead end."""
+    """#relocated of Alg. 3 (replan always, always feasible) from `present`; FAILED: a dead end."""
     m = xy.shape[0]
     no_cut = jnp.zeros((m,), bool)
 
@@ -214,6 +214,11 @@ def _rollout_batch_core(shelf, robot, xy, radius, valid, target, tg, width, slot
     return out.executed, out.n, out.success
 
 
+def rollout_slots(batch_size: int, width: int) -> int:
+    """Default lanes: `default_slots` divided by the W + 1 graphs each lane rebuilds per step."""
+    return max(1, default_slots(batch_size) // (int(width) + 1))
+
+
 def rollout_batch(
     scenes: SceneBatch,
     settings: PlannerSettings,
@@ -238,7 +243,7 @@ def rollout_batch(
         scenes.target,
         tg,
         int(min(width, scenes.max_objects)),
-        int(default_slots(scenes.batch_size) if slots is None else slots),
+        int(rollout_slots(scenes.batch_size, width) if slots is None else slots),
     )
 
 

@@ -80,8 +80,11 @@ def _build_parser() -> argparse.ArgumentParser:
         "instance_seed(S, N, i); for a file from `sample --seed S --start-index 0` this is the "
         "seed the experiment and datasets use",
     )
-    pl.add_argument("--planner", default="proposed", choices=["proposed", "distance", "vfh"])
+    pl.add_argument(
+        "--planner", default="proposed", choices=["proposed", "distance", "vfh", "rollout"]
+    )
     pl.add_argument("--replan", default="always", choices=["always", "on_change"])
+    _add_beyond_options(pl)
     pl.add_argument("--volume-metric", default="voxel", choices=["voxel", "authors"])
     pl.add_argument("--edge-rule", default="vfh", choices=["vfh", "swept"])
     pl.add_argument("--robot-size", type=_nonneg_float, default=0.035)
@@ -99,8 +102,9 @@ def _build_parser() -> argparse.ArgumentParser:
         "--planners",
         nargs="+",
         default=["proposed", "distance", "vfh"],
-        choices=["proposed", "distance", "vfh"],
+        choices=["proposed", "distance", "vfh", "rollout"],
     )
+    _add_beyond_options(e)
     e.add_argument(
         "--replan", nargs="+", default=["always", "on_change"], choices=["always", "on_change"]
     )
@@ -159,6 +163,8 @@ def _build_parser() -> argparse.ArgumentParser:
     dsub = ds.add_subparsers(dest="dataset_command", required=True, parser_class=_Parser)
     dv = dsub.add_parser("verify", help="re-check a dataset's shards: files, row counts, sha256")
     dv.add_argument("dir", help="dataset folder")
+
+    _add_optimal_parser(sub)
 
     d = sub.add_parser("demo", help="sample, build T-graphs, plan, print a summary table")
     d.add_argument("--count", type=_positive_int, default=1000, help="scenes per N")
@@ -230,7 +236,13 @@ def _planner_settings(args, **extra):
 
 def _cmd_plan(args) -> None:
 
-    settings = _planner_settings(args, planner=args.planner, case=args.case, replan=args.replan)
+    settings = _planner_settings(
+        args,
+        planner=args.planner,
+        case=args.case,
+        replan=args.replan,
+        fallback=_fallback(args),
+    )
     from . import read_scenes
 
     scenes = read_scenes(args.file)
@@ -252,7 +264,7 @@ def _cmd_plan(args) -> None:
             row["trajectories"] = [trajectory_to_json(t) for t in trajectories]
             row["planning_time_s"] = round(run.planning_time_s, 4)
         else:
-            run = plan_scene(batch[i], settings)
+            run = plan_scene(batch[i], settings, _task_oracle(args))
         row.update(
             {
                 "planner": args.planner,
@@ -325,7 +337,7 @@ def _cmd_experiment(args) -> None:
         raise CliError("--task-level and --motion ompl exclude each other")
     from ._experiment import EXPERIMENT_FORMAT, format_table, run_task_level_experiment
 
-    base = _planner_settings(args)
+    base = _planner_settings(args, fallback=_fallback(args))
 
     def progress(row):
         print(
@@ -379,6 +391,7 @@ def _cmd_experiment(args) -> None:
             args.replan,
             base,
             progress=progress,
+            oracle=args.oracle,
         )
         what = "Task-level experiment (motion always feasible)"
     print(
@@ -493,6 +506,96 @@ def _cmd_demo(args) -> None:
             )
 
 
+# ---- beyond the paper: exact minimum, planar oracle, fallback, rollout (docs/optimal.md) ----
+
+
+def _add_beyond_options(p) -> None:
+    """--oracle (task level) and --fallback of `plan` and `experiment`."""
+    p.add_argument(
+        "--oracle",
+        default="always_feasible",
+        choices=["always_feasible", "planar"],
+        help="task-level motion oracle (planar: the hand must reach the object, docs/optimal.md)",
+    )
+    p.add_argument(
+        "--fallback",
+        default=None,
+        choices=["none", "motion"],
+        help="when the T-graph has no path, pick a planar-reachable object the motion layer can "
+        "move (default: motion with --motion ompl, none at task level)",
+    )
+
+
+def _fallback(args) -> str:
+    if args.fallback is not None:
+        return args.fallback
+    return "motion" if args.motion == "ompl" else "none"
+
+
+def _task_oracle(args):
+    from ._planners import always_feasible
+
+    if args.oracle == "planar":
+        from ._optimal import PlanarOracle, PlanarSettings
+
+        return PlanarOracle(PlanarSettings(args.robot_size, args.safety_margin))
+    return always_feasible
+
+
+def _add_optimal_parser(sub) -> None:
+    o = sub.add_parser("optimal", help="exact minimum relocations (planar hand, any path)")
+    o.add_argument("file", help="scene file (.json or .jsonl)")
+    o.add_argument("--max-removals", type=int, default=5, help="largest removal set searched")
+    o.add_argument("--robot-size", type=_nonneg_float, default=0.035)
+    o.add_argument("--safety-margin", type=_nonneg_float, default=0.002)
+    o.add_argument(
+        "--grasp-offset", type=_nonneg_float, default=None, help="goal radius rho (default r_r)"
+    )
+    o.add_argument("--json", action="store_true", help="one JSON line per scene")
+
+
+def _cmd_optimal(args) -> None:
+    from . import SceneBatch, read_scenes
+    from ._optimal import MIN_RELOCATIONS_FORMAT, PlanarSettings, min_relocations
+
+    if not 0 <= args.max_removals <= 8:
+        raise CliError(f"--max-removals: expected 0..8, got {args.max_removals}")
+    try:
+        ps = PlanarSettings(args.robot_size, args.safety_margin, args.grasp_offset)
+    except ValueError as exc:
+        raise CliError(str(exc)) from None
+    scenes = read_scenes(args.file)
+    batch = SceneBatch.from_scenes(scenes)
+    res = min_relocations(batch, args.max_removals, ps)
+    for i, order in enumerate(res.orders()):
+        k = int(res.min_removals[i])
+        row = {
+            "format": MIN_RELOCATIONS_FORMAT,
+            "scene": i,
+            "n_objects": scenes[i].n_objects,
+            "target": scenes[i].target,
+            "min_removals": k if k >= 0 else None,
+            "min_relocated": k + 1 if k >= 0 else None,
+            "order": order,
+            "cut_bound": int(res.cut_bound[i]) if res.cut_bound[i] >= 0 else None,
+            "max_removals": args.max_removals,
+            "resolution_m": None,
+            "geometry": "exact",
+            "robot_size": args.robot_size,
+            "safety_margin": args.safety_margin,
+            "grasp_offset": ps.rho,
+        }
+        if args.json:
+            sys.stdout.write(json.dumps(row, separators=(",", ":")) + "\n")
+        else:
+            what = (
+                f"{k} obstacle(s), order {order} then the target {scenes[i].target}"
+                if k >= 0
+                else f"more than {args.max_removals} removals"
+            )
+            sys.stdout.write(f"scene {i}: N={scenes[i].n_objects} minimum: {what}\n")
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = _build_parser()
     try:
@@ -504,6 +607,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             "generate": _cmd_generate,
             "dataset": _cmd_dataset,
             "demo": _cmd_demo,
+            "optimal": _cmd_optimal,
         }[args.command](args)
     except CliError as exc:
         print(f"jaxretrieve: error: {exc}", file=sys.stderr)
