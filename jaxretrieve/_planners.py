@@ -517,16 +517,26 @@ def _base_planner(run: _Run, initial: list[int] | None) -> PlanResult:
 
 
 def _fallback_pick(run: _Run) -> int | None:
-    """No dead ends: the planar-reachable objects of the model (the target first, then nearest
-    to the robot), each verified by the motion oracle; removes the first that works (a
-    "fallback" event) and returns it; None when none works (or the time is up)."""
+    """No dead ends: the planar-reachable objects of the model, each verified by the motion
+    oracle; removes the first that works (a "fallback" event) and returns it; None when none
+    works (or the time is up). Order: the target first, then by the score of a rollout (Alg. 3
+    run to completion after the removal, `_rollout.py`; dead ends last), then nearest to the
+    robot. (Nearest-first alone relocated many more objects with OMPL: docs/optimal.md.)"""
     from ._optimal import PlanarSettings, j_planar_reachable_one
+    from ._rollout import rollout_order
 
     ps = PlanarSettings(run.settings.robot_size, run.settings.safety_margin)
     model = run.model()
     reach = np.asarray(j_planar_reachable_one(run.shelf, run.xy, run.radius, model, ps))
-    dist = np.linalg.norm(run.xy - run.robot, axis=1)
-    order = sorted(np.flatnonzero(reach).tolist(), key=lambda i: (i != run.target, dist[i], i))
+    m = run.xy.shape[0]
+    if reach[run.target]:
+        order = [run.target]
+    else:
+        arrays = (run.shelf, run.robot, run.xy, run.radius)
+        ranked = rollout_order(
+            arrays, model, run.target, np.zeros(m, bool), run.tg, m, reach, keep_failed=True
+        )
+        order = [o for o, _ in ranked]
     for o in order:
         if run.out_of_time():
             return None

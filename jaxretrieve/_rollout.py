@@ -64,14 +64,18 @@ def alg3_count_one(shelf, robot, xy, radius, present, target, tg: TGraphSettings
     return jnp.where(present[target], count, FAILED)
 
 
-def rollout_scores_one(shelf, robot, xy, radius, present, target, cut, tg, width: int):
+def rollout_scores_one(
+    shelf, robot, xy, radius, present, target, cut, tg, width: int, candidates=None
+):
     """Scores of one pick: (order (W,) int32 candidates best first, -1 pads; scores (W,)).
 
-    Candidates: accessible objects of the T-graph of `present` whose robot edge is not `cut`.
+    Candidates: accessible objects of the T-graph of `present` whose robot edge is not `cut`,
+    or the objects of the (M,) bool mask `candidates` (the fallback's planar-reachable ones).
     """
     m = xy.shape[0]
     adj = graph_one(shelf, robot, xy, radius, present, tg)
-    acc = adj[m, :m] & present & ~cut
+    acc = adj[m, :m] if candidates is None else candidates
+    acc = acc & present & ~cut
     seq, _, ok = path_one(adj, robot, xy, target, cut)
     a3 = jnp.where(ok, seq[0], -1)
     dist = jnp.linalg.norm(xy - robot[None, :], axis=1)
@@ -248,16 +252,23 @@ def rollout_batch(
 
 
 @partial(jax.jit, static_argnames=("tg", "width"))
-def j_rollout_scores(shelf, robot, xy, radius, present, target, cut, tg, width):
+def j_rollout_scores(shelf, robot, xy, radius, present, target, cut, tg, width, candidates=None):
     """Jitted `rollout_scores_one` for the per-scene planner."""
-    return rollout_scores_one(shelf, robot, xy, radius, present, target, cut, tg, width)
+    return rollout_scores_one(shelf, robot, xy, radius, present, target, cut, tg, width, candidates)
 
 
-def rollout_order(run_arrays, present, target, cut, tg, width) -> list[tuple[int, int]]:
-    """Host helper: [(object, score)] best first, feasible candidates only."""
+def rollout_order(
+    run_arrays, present, target, cut, tg, width, candidates=None, keep_failed=False
+) -> list[tuple[int, int]]:
+    """Host helper: [(object, score)] best first; candidates whose rollout dead-ends are
+    dropped unless `keep_failed`."""
     shelf, robot, xy, radius = run_arrays
     order, scores = j_rollout_scores(
-        shelf, robot, xy, radius, present, np.int32(target), cut, tg, int(width)
+        shelf, robot, xy, radius, present, np.int32(target), cut, tg, int(width), candidates
     )
     order, scores = np.asarray(order), np.asarray(scores)
-    return [(int(o), int(s)) for o, s in zip(order, scores, strict=True) if o >= 0 and s < FAILED]
+    return [
+        (int(o), int(s))
+        for o, s in zip(order, scores, strict=True)
+        if o >= 0 and (keep_failed or s < FAILED)
+    ]
