@@ -1,4 +1,5 @@
-"""`python -m bench tgraph [...]`: one entry point for the benchmarks, JSON lines out."""
+"""`python -m bench {tgraph,plan,scaling,generate,motion} [...]`: one entry point for every
+benchmark, JSON lines out; the measured rows are kept in `bench/results/` (`--out`)."""
 
 import sys
 
@@ -9,6 +10,7 @@ def main() -> int:
         "plan": "bench.plan",
         "scaling": "bench.scaling",
         "generate": "bench.generate",
+        "motion": "bench.motion",
     }
     if len(sys.argv) < 2 or sys.argv[1] not in names:
         print(f"usage: python -m bench {{{','.join(names)}}} [options]  (-h for options)")

@@ -3,10 +3,9 @@
     python -m bench generate [--n-objects 20] [--count 2000] [--cases I II III]
                              [--planners proposed] [--batch-size 8192] [--shard-size 100000]
                              [--devices 1 2 4] [--workers 1] [--backend local]
-                             [--kernel-path mesh [plain]] [--repeats 1] [--note TEXT]
-                             [--out FILE]
+                             [--repeats 1] [--note TEXT] [--out FILE]
 
-Each configuration (kernel path x device count x worker count) runs
+Each configuration (device count x worker count) runs
 `jaxretrieve.dataset.generate` once cold (compiles the kernels: the difference to a warm run is
 reported as `compile_overhead_s`), then `--repeats` times warm, each into a new temporary folder;
 the warm runs of the configurations alternate, so that a shared machine's load drifts over all of
@@ -15,8 +14,7 @@ devices), host conversion (device -> host copies, Arrow columns) and Parquet wri
 file write, fsync, rename). One JSON line per configuration, with the device count used.
 
 `--devices` lists device counts (default: all local devices); generate shards every batch over
-that many devices (`--batch-size` is the batch over all of them). `--kernel-path plain` runs the
-one-device kernels without a mesh (as generate did before the sharded path) for comparison.
+that many devices (`--batch-size` is the batch over all of them).
 
 With `--workers K > 1` every run spawns K fresh processes that compile the kernels again, so its
 "warm" rows include compilation (amortised only over large counts); `--shard-size` must be small
@@ -37,21 +35,23 @@ import jaxretrieve.dataset as ds
 from ._common import machine_info, write_jsonl
 
 
-def _run(folder: Path, args, workers: int, devices: int | None, path: str) -> ds.GenerateSummary:
-    return ds.generate(
-        folder,
-        n_objects=[args.n_objects],
+def _run(folder: Path, args, workers: int, devices: int | None) -> ds.GenerateSummary:
+    spec = ds.GenerateSpec(
+        n_objects=(args.n_objects,),
         count=args.count,
-        cases=args.cases,
-        planners=args.planners,
+        cases=tuple(args.cases),
+        planners=tuple(args.planners),
         seed=args.seed,
         shard_size=args.shard_size,
+    )
+    return ds.generate(
+        folder,
+        spec,
         backend=args.backend,
         workers=workers,
         progress=False,
         batch_size=args.batch_size,
         devices=devices,
-        _kernel_path=path,  # private: "plain" exists for this comparison only
     )
 
 
@@ -66,7 +66,6 @@ def main(argv=None) -> int:
     p.add_argument("--devices", type=int, nargs="+", default=None, help="default: all local")
     p.add_argument("--workers", type=int, nargs="+", default=[1])
     p.add_argument("--backend", default="local", choices=["local", "ray"])
-    p.add_argument("--kernel-path", nargs="+", default=["mesh"], choices=["mesh", "plain"])
     p.add_argument("--repeats", type=int, default=1)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--note", default="", help="free text stored with the row (e.g. load)")
@@ -76,27 +75,25 @@ def main(argv=None) -> int:
     n_local = jax.local_device_count()
     device_counts = args.devices or [n_local]
     configs = []
-    for path in args.kernel_path:
-        # The plain path runs on one device whatever --devices says.
-        for devices in device_counts if path == "mesh" else [1]:
-            for workers in args.workers:
-                configs.append((path, devices, workers))
+    for devices in device_counts:
+        for workers in args.workers:
+            configs.append((devices, workers))
     print(
         f"# {info['device_kind']} x{n_local} ({info['platform']}), {info['cpu']} "
         f"x{info['cpu_count']}, jax {info['jax']}, N={args.n_objects}, count={args.count}, "
         f"batch {args.batch_size}, cases {args.cases}, planners {args.planners}"
     )
     print(
-        f"{'path':>5} {'devices':>7} {'workers':>7} {'inst/s':>8} {'wall_s':>7} {'kernel_s':>8} "
+        f"{'devices':>7} {'workers':>7} {'inst/s':>8} {'wall_s':>7} {'kernel_s':>8} "
         f"{'host_s':>7} {'write_s':>7} {'cold_s':>7}"
     )
     rows = []
     with tempfile.TemporaryDirectory(prefix="bench-generate-") as tmp:
 
         def run(tag: str, config) -> ds.GenerateSummary:
-            path, devices, workers = config
-            folder = Path(tmp) / f"{tag}-{path}-{devices}-{workers}"
-            return _run(folder, args, workers, devices, path)
+            devices, workers = config
+            folder = Path(tmp) / f"{tag}-{devices}-{workers}"
+            return _run(folder, args, workers, devices)
 
         cold = {c: run("cold", c) for c in configs}
         warm: dict = {c: [] for c in configs}
@@ -104,7 +101,7 @@ def main(argv=None) -> int:
             for c in configs:
                 warm[c].append(run(f"warm{r}", c))
         for c in configs:
-            path, devices, workers = c
+            devices, workers = c
             best = min(warm[c], key=lambda s: s.wall_s)
             row = {
                 "bench": "generate",
@@ -114,7 +111,6 @@ def main(argv=None) -> int:
                 "planners": args.planners,
                 "batch_size": args.batch_size,
                 "shard_size": args.shard_size,
-                "kernel_path": path,
                 "devices": devices,
                 "workers": workers,
                 "backend": args.backend,
@@ -132,7 +128,7 @@ def main(argv=None) -> int:
             }
             rows.append(row)
             print(
-                f"{path:>5} {devices:>7} {workers:>7} {row['instances_per_s']:>8.0f} "
+                f"{devices:>7} {workers:>7} {row['instances_per_s']:>8.0f} "
                 f"{best.wall_s:>7.2f} {best.kernel_s:>8.2f} {best.host_s:>7.2f} "
                 f"{best.write_s:>7.2f} {cold[c].wall_s:>7.1f}",
                 flush=True,

@@ -30,6 +30,7 @@ import numpy as np
 
 import jaxretrieve as jr
 from jaxretrieve.motion import (
+    DEFAULT_MAX_CHECKS,
     CollisionChecker,
     OmplMotionOracle,
     build_model,
@@ -39,7 +40,6 @@ from jaxretrieve.motion import (
     plan_with_motion,
     side_grasp_poses,
 )
-from jaxretrieve.motion._rrt import DEFAULT_MAX_CHECKS
 
 from ._common import machine_info, write_jsonl
 

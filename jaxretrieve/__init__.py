@@ -2,65 +2,68 @@
 
 An implementation of Nam et al., "Fast and resilient manipulation planning for target retrieval
 in clutter" (ICRA 2020). The core (scenes, T-graph, perception, task-level planning, files) needs
-only jax, numpy and networkx; the motion layer imports mujoco, ompl and mink on demand.
+only jax, numpy, networkx and pyarrow; the motion layer (`jaxretrieve.motion`, the 'motion'
+extra) imports mujoco, ompl and mink. Layers: docs/architecture.md.
 """
 
 from . import dataset as dataset  # the `jaxretrieve.dataset` namespace (generate/load/verify)
-from ._batched import BatchPlanResult as BatchPlanResult
-from ._batched import batch_tgraph_settings as batch_tgraph_settings
-from ._batched import default_slots as default_slots
-from ._batched import plan_batch as plan_batch
-from ._dataset import DATASET_FORMAT as DATASET_FORMAT
-from ._dataset import GenerateSummary as GenerateSummary
-from ._dataset import generate as generate_dataset
-from ._dataset import load as load_dataset
-from ._dataset import verify as verify_dataset
-from ._experiment import EXPERIMENT_FORMAT as EXPERIMENT_FORMAT
-from ._experiment import PAPER_TABLE as PAPER_TABLE
-from ._experiment import run_task_level_experiment as run_task_level_experiment
-from ._io import SCENE_FORMAT as SCENE_FORMAT
-from ._io import read_scenes as read_scenes
-from ._io import scene_from_json as scene_from_json
-from ._io import scene_to_json as scene_to_json
-from ._io import write_scenes as write_scenes
-from ._perception import PerceptionSettings as PerceptionSettings
-from ._perception import authors_volume_score as authors_volume_score
-from ._perception import initial_known as initial_known
-from ._perception import occluded_volume as occluded_volume
-from ._perception import resense as resense
-from ._perception import revealed_volume as revealed_volume
-from ._perception import seen as seen
-from ._perception import visibility as visibility
-from ._planners import CASES as CASES
-from ._planners import PLANNERS as PLANNERS
-from ._planners import REPLAN_MODES as REPLAN_MODES
-from ._planners import Event as Event
-from ._planners import PlannerSettings as PlannerSettings
-from ._planners import PlanResult as PlanResult
-from ._planners import WorldState as WorldState
-from ._planners import always_feasible as always_feasible
-from ._planners import plan_scene as plan_scene
-from ._planners import random_failure as random_failure
-from ._planners import vfh_half_width as vfh_half_width
-from ._relocpath import RelocPathResult as RelocPathResult
-from ._relocpath import reloc_path_nx as reloc_path_nx
-from ._relocpath import relocpath as relocpath
-from ._scene import Scene as Scene
-from ._scene import SceneBatch as SceneBatch
-from ._scene import SceneDistribution as SceneDistribution
-from ._scene import sample_scenes as sample_scenes
-from ._sharding import batch_mesh as batch_mesh
-from ._sharding import plan_batch_sharded as plan_batch_sharded
-from ._sharding import plan_kernel_sharded as plan_kernel_sharded
-from ._sharding import shard_scenes as shard_scenes
-from ._sharding import tgraph_kernel_sharded as tgraph_kernel_sharded
-from ._sharding import tgraph_sharded as tgraph_sharded
-from ._tgraph import EDGE_RULES as EDGE_RULES
-from ._tgraph import TGraphSettings as TGraphSettings
-from ._tgraph import tgraph as tgraph
-from ._tgraph import tgraph_kernel as tgraph_kernel
-
-__version__ = "0.1.0"
+from ._version import __version__ as __version__
+from .datasets._dataset import DATASET_FORMAT as DATASET_FORMAT
+from .datasets._dataset import GenerateSpec as GenerateSpec
+from .datasets._dataset import GenerateSummary as GenerateSummary
+from .datasets._dataset import generate as generate_dataset
+from .datasets._dataset import load as load_dataset
+from .datasets._dataset import verify as verify_dataset
+from .experiments import EXPERIMENT_FORMAT as EXPERIMENT_FORMAT
+from .experiments import PAPER_TABLE as PAPER_TABLE
+from .experiments import run_task_level_experiment as run_task_level_experiment
+from .geometry import EDGE_RULES as EDGE_RULES
+from .geometry import TGraphSettings as TGraphSettings
+from .geometry import resolve_tgraph_settings as resolve_tgraph_settings
+from .geometry import tgraph as tgraph
+from .geometry import tgraph_kernel as tgraph_kernel
+from .perception import PerceptionSettings as PerceptionSettings
+from .perception import authors_volume_score as authors_volume_score
+from .perception import initial_known as initial_known
+from .perception import occluded_volume as occluded_volume
+from .perception import resense as resense
+from .perception import revealed_volume as revealed_volume
+from .perception import seen as seen
+from .perception import visibility as visibility
+from .planning import CASES as CASES
+from .planning import PLANNERS as PLANNERS
+from .planning import REPLAN_MODES as REPLAN_MODES
+from .planning import BatchPlanResult as BatchPlanResult
+from .planning import Event as Event
+from .planning import PlannerSettings as PlannerSettings
+from .planning import PlanResult as PlanResult
+from .planning import RelocPathResult as RelocPathResult
+from .planning import WorldState as WorldState
+from .planning import always_feasible as always_feasible
+from .planning import batch_mesh as batch_mesh
+from .planning import batch_tgraph_settings as batch_tgraph_settings
+from .planning import default_slots as default_slots
+from .planning import plan_batch as plan_batch
+from .planning import plan_batch_sharded as plan_batch_sharded
+from .planning import plan_kernel_sharded as plan_kernel_sharded
+from .planning import plan_scene as plan_scene
+from .planning import planner_runs as planner_runs
+from .planning import random_failure as random_failure
+from .planning import reloc_path_nx as reloc_path_nx
+from .planning import relocpath as relocpath
+from .planning import shard_scenes as shard_scenes
+from .planning import tgraph_kernel_sharded as tgraph_kernel_sharded
+from .planning import tgraph_sharded as tgraph_sharded
+from .planning import vfh_half_width as vfh_half_width
+from .scene import SCENE_FORMAT as SCENE_FORMAT
+from .scene import Scene as Scene
+from .scene import SceneBatch as SceneBatch
+from .scene import SceneDistribution as SceneDistribution
+from .scene import read_scenes as read_scenes
+from .scene import sample_scenes as sample_scenes
+from .scene import scene_from_json as scene_from_json
+from .scene import scene_to_json as scene_to_json
+from .scene import write_scenes as write_scenes
 
 __all__ = [
     "CASES",
@@ -73,6 +76,7 @@ __all__ = [
     "SCENE_FORMAT",
     "BatchPlanResult",
     "Event",
+    "GenerateSpec",
     "GenerateSummary",
     "PerceptionSettings",
     "PlanResult",
@@ -93,11 +97,13 @@ __all__ = [
     "occluded_volume",
     "plan_batch",
     "plan_scene",
+    "planner_runs",
     "random_failure",
     "read_scenes",
     "reloc_path_nx",
     "relocpath",
     "resense",
+    "resolve_tgraph_settings",
     "revealed_volume",
     "run_task_level_experiment",
     "sample_scenes",

@@ -15,7 +15,18 @@ from pathlib import Path
 
 import numpy as np
 
+from ._util import MissingExtraError
+from .geometry import EDGE_RULES, TGraphSettings
+from .planning import CASES, PLANNERS, REPLAN_MODES, VOLUME_METRICS, PlannerSettings
+
 EXIT_USAGE = 2
+MOTION_MODES = ("none", "ompl")
+PLUGIN_GROUP = "jaxretrieve.commands"
+"""Entry-point group of CLI plugins: each entry point is a function `add_commands(subparsers)`
+that adds subcommands with `set_defaults(run=<function(args) -> int | None>)`
+(docs/architecture.md)."""
+_TG = TGraphSettings()
+_PS = PlannerSettings()
 
 
 class CliError(Exception):
@@ -57,6 +68,40 @@ def _seed(text: str) -> int:
     return v
 
 
+def _add_settings_options(p: argparse.ArgumentParser) -> None:
+    """The T-graph and search-metric options shared by plan, experiment and generate."""
+    p.add_argument("--edge-rule", default=_TG.edge_rule, choices=EDGE_RULES)
+    p.add_argument("--robot-size", type=_nonneg_float, default=_TG.robot_size)
+    p.add_argument("--safety-margin", type=_nonneg_float, default=_TG.safety_margin)
+    p.add_argument("--volume-metric", default=_PS.volume_metric, choices=VOLUME_METRICS)
+
+
+def _add_plugin_commands(sub) -> None:
+    """Subcommands of the installed plugins (entry points of `PLUGIN_GROUP`). A plugin that
+    fails to load prints nothing; its command (the entry point's name), if used, fails in one
+    line."""
+    from importlib.metadata import entry_points
+
+    try:
+        eps = list(entry_points(group=PLUGIN_GROUP))
+    except Exception:  # a broken installation must not break the core CLI
+        return
+    for ep in eps:
+        try:
+            ep.load()(sub)
+        except Exception as exc:  # noqa: BLE001  (any plugin error: report when used)
+            if ep.name in sub.choices:
+                continue
+            reason = f"{type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''}"
+
+            def broken(args, ep=ep, reason=reason):
+                raise CliError(f"command {ep.name!r} ({ep.value}) failed to load: {reason}")
+
+            bp = sub.add_parser(ep.name, help=f"(plugin {ep.value}: failed to load)")
+            bp.add_argument("rest", nargs=argparse.REMAINDER)
+            bp.set_defaults(run=broken)
+
+
 def _build_parser() -> argparse.ArgumentParser:
     p = _Parser(prog="jaxretrieve", description="Target retrieval planning (Nam et al. 2020).")
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
@@ -70,8 +115,8 @@ def _build_parser() -> argparse.ArgumentParser:
 
     pl = sub.add_parser("plan", help="T-graph and RelocPath for every scene of a file")
     pl.add_argument("file", help="scene file (.json or .jsonl)")
-    pl.add_argument("--case", default="I", choices=["I", "II", "III"])
-    pl.add_argument("--motion", default="none", choices=["none", "ompl"])
+    pl.add_argument("--case", default=_PS.case, choices=CASES)
+    pl.add_argument("--motion", default="none", choices=MOTION_MODES)
     pl.add_argument(
         "--motion-seed",
         type=_seed,
@@ -80,34 +125,21 @@ def _build_parser() -> argparse.ArgumentParser:
         "instance_seed(S, N, i); for a file from `sample --seed S --start-index 0` this is the "
         "seed the experiment and datasets use",
     )
-    pl.add_argument("--planner", default="proposed", choices=["proposed", "distance", "vfh"])
-    pl.add_argument("--replan", default="always", choices=["always", "on_change"])
-    pl.add_argument("--volume-metric", default="voxel", choices=["voxel", "authors"])
-    pl.add_argument("--edge-rule", default="vfh", choices=["vfh", "swept"])
-    pl.add_argument("--robot-size", type=_nonneg_float, default=0.035)
-    pl.add_argument("--safety-margin", type=_nonneg_float, default=0.002)
+    pl.add_argument("--planner", default=_PS.planner, choices=PLANNERS)
+    pl.add_argument("--replan", default=_PS.replan, choices=REPLAN_MODES)
+    _add_settings_options(pl)
     pl.add_argument("--json", action="store_true", help="one JSON line per scene")
 
     e = sub.add_parser("experiment", help="the paper's experiment (Tables I-II) at task level")
     e.add_argument("--task-level", action="store_true", help="motion always feasible (required)")
-    e.add_argument("--motion", default="none", choices=["none", "ompl"])
+    e.add_argument("--motion", default="none", choices=MOTION_MODES)
     e.add_argument("--n-objects", type=_positive_int, nargs="+", default=[12, 16, 20])
     e.add_argument("--instances", type=_positive_int, default=1000)
     e.add_argument("--seed", type=_seed, default=0)
-    e.add_argument("--cases", nargs="+", default=["I", "II", "III"], choices=["I", "II", "III"])
-    e.add_argument(
-        "--planners",
-        nargs="+",
-        default=["proposed", "distance", "vfh"],
-        choices=["proposed", "distance", "vfh"],
-    )
-    e.add_argument(
-        "--replan", nargs="+", default=["always", "on_change"], choices=["always", "on_change"]
-    )
-    e.add_argument("--edge-rule", default="vfh", choices=["vfh", "swept"])
-    e.add_argument("--robot-size", type=_nonneg_float, default=0.035)
-    e.add_argument("--safety-margin", type=_nonneg_float, default=0.002)
-    e.add_argument("--volume-metric", default="voxel", choices=["voxel", "authors"])
+    e.add_argument("--cases", nargs="+", default=list(CASES), choices=CASES)
+    e.add_argument("--planners", nargs="+", default=list(PLANNERS), choices=PLANNERS)
+    e.add_argument("--replan", nargs="+", default=list(REPLAN_MODES), choices=REPLAN_MODES)
+    _add_settings_options(e)
     e.add_argument("--json", dest="json_path", default=None, help="write the rows here")
     e.add_argument(
         "--workers",
@@ -121,12 +153,12 @@ def _build_parser() -> argparse.ArgumentParser:
     )
     g.add_argument("--n-objects", type=_positive_int, nargs="+", default=[20])
     g.add_argument("--count", type=_positive_int, default=1000, help="scenes per N")
-    g.add_argument("--case", nargs="+", default=["I", "II", "III"], choices=["I", "II", "III"])
+    g.add_argument("--case", nargs="+", default=list(CASES), choices=CASES)
     g.add_argument(
         "--planner",
         nargs="+",
-        default=["proposed"],
-        choices=["proposed", "distance", "vfh"],
+        default=[_PS.planner],
+        choices=PLANNERS,
         help="the baselines run Cases I and II only",
     )
     g.add_argument("--seed", type=_seed, default=0)
@@ -147,12 +179,9 @@ def _build_parser() -> argparse.ArgumentParser:
     )
     g.add_argument("--workers", type=_positive_int, default=1, help="shards computed at once")
     g.add_argument("--backend", default="local", choices=["local", "ray"])
-    g.add_argument("--motion", default="none", choices=["none", "ompl"])
-    g.add_argument("--replan", default="always", choices=["always", "on_change"])
-    g.add_argument("--edge-rule", default="vfh", choices=["vfh", "swept"])
-    g.add_argument("--robot-size", type=_nonneg_float, default=0.035)
-    g.add_argument("--safety-margin", type=_nonneg_float, default=0.002)
-    g.add_argument("--volume-metric", default="voxel", choices=["voxel", "authors"])
+    g.add_argument("--motion", default="none", choices=MOTION_MODES)
+    g.add_argument("--replan", default=_PS.replan, choices=REPLAN_MODES)
+    _add_settings_options(g)
     g.add_argument("--no-progress", action="store_true", help="no progress bar and no summary")
 
     ds = sub.add_parser("dataset", help="dataset tools (verify)")
@@ -164,6 +193,7 @@ def _build_parser() -> argparse.ArgumentParser:
     d.add_argument("--count", type=_positive_int, default=1000, help="scenes per N")
     d.add_argument("--n-objects", type=_positive_int, nargs="+", default=[12, 16, 20])
     d.add_argument("--seed", type=_seed, default=0)
+    _add_plugin_commands(sub)
     return p
 
 
@@ -214,13 +244,9 @@ def _plan_rows(batch, adjacency, result, edge_rule: str, case: str, motion: str)
 
 def _planner_settings(args, **extra):
     """PlannerSettings from the shared geometry options (+ extra fields); errors -> CliError."""
-    from ._planners import PlannerSettings
-
     try:
         return PlannerSettings(
-            edge_rule=args.edge_rule,
-            robot_size=args.robot_size,
-            safety_margin=args.safety_margin,
+            tgraph=TGraphSettings(args.edge_rule, args.robot_size, args.safety_margin),
             volume_metric=args.volume_metric,
             **extra,
         )
@@ -235,7 +261,7 @@ def _cmd_plan(args) -> None:
 
     scenes = read_scenes(args.file)
     from . import SceneBatch, relocpath, tgraph
-    from ._planners import plan_scene
+    from .planning import plan_scene
 
     batch = SceneBatch.from_scenes(scenes)
     adjacency = tgraph(batch, args.edge_rule, args.robot_size, args.safety_margin)
@@ -276,46 +302,12 @@ def _cmd_plan(args) -> None:
             )
 
 
-class _RichBar:
-    """A rich progress bar on stderr (instances done, elapsed, ETA)."""
-
-    def __init__(self, label: str):
-        from rich.progress import (
-            BarColumn,
-            MofNCompleteColumn,
-            Progress,
-            TextColumn,
-            TimeElapsedColumn,
-            TimeRemainingColumn,
-        )
-
-        self.progress = Progress(
-            TextColumn(label),
-            BarColumn(),
-            MofNCompleteColumn(),
-            TimeElapsedColumn(),
-            TimeRemainingColumn(),
-        )
-        self.task = None
-        self.progress.start()
-
-    def update(self, total: int, done: int) -> None:
-        if self.task is None:
-            self.task = self.progress.add_task("", total=total)
-        self.progress.update(self.task, total=total, completed=done)
-
-    def close(self) -> None:
-        self.progress.stop()
-
-
 def _progress_bar(label: str):
     """A progress bar when stderr is a terminal, else None (plain lines are printed)."""
-    if not sys.stderr.isatty():
-        return None
-    try:
-        return _RichBar(label)
-    except ImportError:
-        return None
+    from ._util import Progress
+
+    bar = Progress(label)
+    return bar if bar.shown else None
 
 
 def _cmd_experiment(args) -> None:
@@ -323,7 +315,7 @@ def _cmd_experiment(args) -> None:
         raise CliError("choose --task-level (motion always feasible) or --motion ompl")
     if args.motion == "ompl" and args.task_level:
         raise CliError("--task-level and --motion ompl exclude each other")
-    from ._experiment import EXPERIMENT_FORMAT, format_table, run_task_level_experiment
+    from .experiments import EXPERIMENT_FORMAT, format_table, run_task_level_experiment
 
     base = _planner_settings(args)
 
@@ -337,7 +329,7 @@ def _cmd_experiment(args) -> None:
 
     t0 = time.perf_counter()
     if args.motion == "ompl":
-        from .motion._tamp import run_tamp_experiment
+        from .experiments import run_tamp_experiment
 
         bar = _progress_bar("TAMP instances")
 
@@ -386,7 +378,7 @@ def _cmd_experiment(args) -> None:
         f"{time.perf_counter() - t0:.1f} s; #relocated: mean (sd) over successes, target included"
     )
     if args.motion == "ompl":
-        from .motion._tamp import format_tamp_table
+        from .experiments import format_tamp_table
 
         print(format_tamp_table(rows))
         print(
@@ -402,7 +394,7 @@ def _cmd_experiment(args) -> None:
     else:
         print(format_table(rows))
     if args.json_path:
-        from ._io import atomic_write_text
+        from ._util import atomic_write
 
         payload = {
             "format": EXPERIMENT_FORMAT,
@@ -413,11 +405,11 @@ def _cmd_experiment(args) -> None:
             "motion": args.motion,
             "rows": rows,
         }
-        atomic_write_text(args.json_path, [json.dumps(payload, indent=1) + "\n"])
+        atomic_write(args.json_path, [json.dumps(payload, indent=1) + "\n"])
 
 
 def _cmd_generate(args) -> None:
-    from ._dataset import generate
+    from .datasets._dataset import generate
 
     try:
         base = _planner_settings(args)
@@ -443,7 +435,7 @@ def _cmd_generate(args) -> None:
 
 
 def _cmd_dataset(args) -> int:
-    from ._dataset import _open_dir, verify
+    from .datasets._dataset import _open_dir, verify
 
     problems = verify(args.dir)
     if problems:
@@ -497,18 +489,19 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = _build_parser()
     try:
         args = parser.parse_args(argv)
-        rc = {
+        core = {
             "sample": _cmd_sample,
             "plan": _cmd_plan,
             "experiment": _cmd_experiment,
             "generate": _cmd_generate,
             "dataset": _cmd_dataset,
             "demo": _cmd_demo,
-        }[args.command](args)
+        }
+        rc = (core.get(args.command) or args.run)(args)
     except CliError as exc:
         print(f"jaxretrieve: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
-    except (ValueError, OSError) as exc:
+    except (ValueError, OSError, MissingExtraError) as exc:
         msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
         print(f"jaxretrieve: error: {msg}", file=sys.stderr)
         return EXIT_USAGE

@@ -12,21 +12,22 @@
 The layout, schema and determinism contract are described in `jaxretrieve._dataset`.
 """
 
-from ._dataset import CARD_NAME as CARD_NAME
-from ._dataset import COLUMNS as COLUMNS
-from ._dataset import DATA_DIR as DATA_DIR
-from ._dataset import DATASET_FORMAT as DATASET_FORMAT
-from ._dataset import MANIFEST_NAME as MANIFEST_NAME
-from ._dataset import PARQUET_OPTIONS as PARQUET_OPTIONS
-from ._dataset import GenerateSummary as GenerateSummary
-from ._dataset import dataset_card as dataset_card
-from ._dataset import generate as generate
-from ._dataset import load as load
-from ._dataset import load_table as load_table
-from ._dataset import schema as schema
-from ._dataset import shard_name as shard_name
-from ._dataset import unpack_tgraph as unpack_tgraph
-from ._dataset import verify as verify
+from .datasets._dataset import CARD_NAME as CARD_NAME
+from .datasets._dataset import COLUMNS as COLUMNS
+from .datasets._dataset import DATA_DIR as DATA_DIR
+from .datasets._dataset import DATASET_FORMAT as DATASET_FORMAT
+from .datasets._dataset import MANIFEST_NAME as MANIFEST_NAME
+from .datasets._dataset import PARQUET_OPTIONS as PARQUET_OPTIONS
+from .datasets._dataset import GenerateSpec as GenerateSpec
+from .datasets._dataset import GenerateSummary as GenerateSummary
+from .datasets._dataset import dataset_card as dataset_card
+from .datasets._dataset import generate as generate
+from .datasets._dataset import load as load
+from .datasets._dataset import load_table as load_table
+from .datasets._dataset import schema as schema
+from .datasets._dataset import shard_name as shard_name
+from .datasets._dataset import unpack_tgraph as unpack_tgraph
+from .datasets._dataset import verify as verify
 
 __all__ = [
     "CARD_NAME",
@@ -35,6 +36,7 @@ __all__ = [
     "DATASET_FORMAT",
     "MANIFEST_NAME",
     "PARQUET_OPTIONS",
+    "GenerateSpec",
     "GenerateSummary",
     "dataset_card",
     "generate",

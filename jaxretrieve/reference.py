@@ -38,7 +38,9 @@ import math
 
 import numpy as np
 
-from ._scene import Scene
+from .geometry._cone import wall_disks_f64
+from .geometry._tgraph import EDGE_RULES, TGraphSettings
+from .scene._scene import Scene
 
 __all__ = [
     "EDGE_RULES",
@@ -48,9 +50,6 @@ __all__ = [
     "tgraph_numpy",
     "tgraph_python",
 ]
-
-EDGE_RULES = ("vfh", "swept")
-"""Names of the T-graph edge rules."""
 
 VFH_N_DIRECTIONS = 60
 """Candidate directions of the `vfh` cone test."""
@@ -85,22 +84,7 @@ def _check_args(edge_rule: str, robot_size: float, safety_margin: float) -> tupl
 
 def _walls_numpy(width: float, depth: float, r_bar: float) -> tuple[np.ndarray, bool]:
     """Wall-disk centres (n_w, 2) of the `vfh` rule and whether the wall count is ambiguous."""
-    g = 4.0 * r_bar
-    len_lr = depth + 2 * g  # left and right sides
-    len_back = width + 2 * g
-    sides = (  # (start, end, length) of the left, right and back lines
-        ((-g, -g), (-g, depth + g), len_lr),
-        ((width + g, -g), (width + g, depth + g), len_lr),
-        ((-g, depth + g), (width + g, depth + g), len_back),
-    )
-    centres = []
-    ambiguous = False
-    for (x0, y0), (x1, y1), length in sides:
-        ratio = length / g
-        ambiguous |= abs(ratio - round(ratio)) < VFH_AMBIGUITY_TOL
-        n = int(np.ceil(ratio))
-        centres.append(np.stack([np.linspace(x0, x1, n), np.linspace(y0, y1, n)], axis=-1))
-    return np.concatenate(centres, axis=0), ambiguous
+    return wall_disks_f64(width, depth, r_bar, VFH_AMBIGUITY_TOL)
 
 
 def _vfh_numpy(scene: Scene, r_r: float, r_s: float) -> tuple[np.ndarray, np.ndarray]:
@@ -217,8 +201,8 @@ def _swept_numpy(scene: Scene, r_r: float, r_s: float) -> tuple[np.ndarray, np.n
 def tgraph_numpy(
     scene: Scene,
     edge_rule: str = "vfh",
-    robot_size: float = 0.035,
-    safety_margin: float = 0.002,
+    robot_size: float = TGraphSettings.robot_size,
+    safety_margin: float = TGraphSettings.safety_margin,
 ) -> tuple[np.ndarray, np.ndarray]:
     """T-graph of one scene (Alg. 1, lines 5-11), vectorized numpy float64, with edge margins.
 
@@ -240,8 +224,8 @@ def tgraph_numpy(
     Args:
         scene: the scene (host float64 fields).
         edge_rule: ``"vfh"`` (default, the authors' modified VFH+) or ``"swept"``.
-        robot_size: hand size r_r, metres (the authors' collision check uses 0.035).
-        safety_margin: safety margin r_s, metres (0.002).
+        robot_size: hand size r_r, metres (default: `TGraphSettings`, the authors' value).
+        safety_margin: safety margin r_s, metres (default: `TGraphSettings`).
 
     Returns:
         (adjacency, margin): adjacency (N+1, N+1) bool, symmetric with a False diagonal, nodes
@@ -377,8 +361,8 @@ def _swept_python(xy, radius, robot, width, depth, r_r, r_s) -> list[list[bool]]
 def tgraph_python(
     scene: Scene,
     edge_rule: str = "vfh",
-    robot_size: float = 0.035,
-    safety_margin: float = 0.002,
+    robot_size: float = TGraphSettings.robot_size,
+    safety_margin: float = TGraphSettings.safety_margin,
 ) -> np.ndarray:
     """T-graph of one scene (Alg. 1) in plain Python, like the authors' research code.
 

@@ -22,7 +22,7 @@ pa = pytest.importorskip("pyarrow")
 pq = pytest.importorskip("pyarrow.parquet")
 
 import jaxretrieve as jr  # noqa: E402
-import jaxretrieve._dataset as dsmod  # noqa: E402
+import jaxretrieve.datasets._dataset as dsmod  # noqa: E402
 from jaxretrieve import dataset as ds  # noqa: E402
 from jaxretrieve.cli import main  # noqa: E402
 

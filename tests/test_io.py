@@ -409,7 +409,7 @@ def _fail_on_call(monkeypatch, n: int) -> list[int]:
             raise RuntimeError("serialisation failed")
         return real(*args, **kwargs)
 
-    monkeypatch.setattr(jaxretrieve._io.json, "dumps", dumps)
+    monkeypatch.setattr(jaxretrieve.scene._io.json, "dumps", dumps)
     return calls
 
 
@@ -443,7 +443,7 @@ def test_failed_write_mid_file_is_really_mid_file(tmp_path, monkeypatch, batch):
         seen.append((src, dst))
         return real_replace(src, dst)
 
-    monkeypatch.setattr(jaxretrieve._io.os, "replace", spy_replace)
+    monkeypatch.setattr(jaxretrieve._util.os, "replace", spy_replace)
     write_scenes(path, batch[:2])
     assert len(seen) == 1 and os.path.dirname(seen[0][0]) == str(tmp_path)
     _fail_on_call(monkeypatch, 2)

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 import jaxretrieve as jr
-from jaxretrieve._planners import WorldState
+from jaxretrieve.planning._planners import WorldState
 
 mujoco = pytest.importorskip("mujoco")
 pytest.importorskip("mink")

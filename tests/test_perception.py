@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 
 import jaxretrieve as jr
-from jaxretrieve import _perception as P
-from jaxretrieve import _perception_ref as R
+from jaxretrieve.perception import _perception as P
+from jaxretrieve.perception import _reference as R
 
 # DESIGN.md: decisions closer than this to a cylinder boundary may differ between the float32
 # kernels and the float64 references. The references grow (+) / shrink (-) every cylinder by

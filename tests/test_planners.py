@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 import jaxretrieve as jr
-from jaxretrieve._batched import plan_batch
-from jaxretrieve._planners import PlannerSettings, WorldState, plan_scene, random_failure
+from jaxretrieve.planning._batched import plan_batch
+from jaxretrieve.planning._planners import PlannerSettings, WorldState, plan_scene, random_failure
 
 ALL_CONFIGS = [
     ("proposed", "I", "always"),
@@ -258,7 +258,7 @@ def _per_pick_events(result):
     [c for c in ALL_CONFIGS if c[1] != "I"] + [("proposed", "I", "always")],
 )
 def test_batched_step_events_equal_per_scene(planner, case, replan):
-    from jaxretrieve._batched import REPLANNED, SEARCHED
+    from jaxretrieve.planning._batched import REPLANNED, SEARCHED
 
     batch = jr.sample_scenes(101, 40, 16)
     s = PlannerSettings(planner=planner, case=case, replan=replan)
@@ -284,16 +284,17 @@ def test_batched_step_events_equal_per_scene(planner, case, replan):
 def test_vfh_blockers_do_not_depend_on_the_static_width():
     """The per-scene VFH+ kernel runs with a bucketed static width (few compiles when the range
     widens); a wider static width must give the same blockers as the exact one."""
+    import jax
     import jax.numpy as jnp
 
-    from jaxretrieve._planners import (
-        _j_vfh_blockers,
-        _Run,
-        _scene_tgraph_settings,
-        always_feasible,
+    from jaxretrieve.planning._kernels import (
+        vfh_blockers_one,
         vfh_half_width,
         vfh_static_half_width,
     )
+    from jaxretrieve.planning._planners import _Run, _scene_tgraph_settings, always_feasible
+
+    _j_vfh_blockers = jax.jit(vfh_blockers_one, static_argnums=(6, 7))
 
     batch = jr.sample_scenes(9, 6, 20)
     s = PlannerSettings(planner="vfh")

@@ -9,7 +9,7 @@ import math
 import numpy as np
 import pytest
 
-from jaxretrieve._scene import Scene, sample_scenes
+from jaxretrieve.scene._scene import Scene, sample_scenes
 from jaxretrieve.reference import tgraph_numpy, tgraph_python
 
 RULES = ("vfh", "swept")

@@ -13,7 +13,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from jaxretrieve._relocpath import (
+from jaxretrieve.planning._relocpath import (
     TIE_TOL_M,
     RelocPathResult,
     path_length,
@@ -22,7 +22,7 @@ from jaxretrieve._relocpath import (
     reloc_path_nx,
     relocpath,
 )
-from jaxretrieve._scene import SceneBatch, sample_scenes
+from jaxretrieve.scene._scene import SceneBatch, sample_scenes
 
 M_SMALL = 8  # every hand-built graph is padded to this many slots: one compile for all of them
 NEAR_TIE_M = 1e-5  # below this nx gap, float32 may pick either near-tied min-hop path

@@ -10,7 +10,7 @@ import pytest
 SCRIPT = r"""
 import json, sys, numpy as np, jax, jaxretrieve as jr
 full = sys.argv[1] == "full"
-from jaxretrieve._sharding import batch_mesh, plan_batch_sharded, tgraph_sharded
+from jaxretrieve.planning._sharding import batch_mesh, plan_batch_sharded, tgraph_sharded
 assert jax.device_count() == 4, jax.devices()
 out = {}
 for b in ((64, 61) if full else (61,)):  # 61: not a multiple of 4 (padding path)

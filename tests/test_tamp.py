@@ -11,14 +11,12 @@ import jaxretrieve as jr
 
 pytest.importorskip("ompl")
 from jaxretrieve.motion import OmplMotionOracle  # noqa: E402
-from jaxretrieve.motion._tamp import (  # noqa: E402
+from jaxretrieve.experiments import (  # noqa: E402
     TIMING_FIELDS,
     format_tamp_table,
-    instance_seed,
-    plan_with_motion,
     run_tamp_experiment,
-    trajectory_digest,
 )
+from jaxretrieve.motion import instance_seed, plan_with_motion, trajectory_digest  # noqa: E402
 
 # Scenes of (seed 0, N = 12): 5 has a failed pick, 13 two RRTConnect segments.
 REPRO_SCENES = ((0, 12, 5), (0, 12, 13))

@@ -297,7 +297,7 @@ def test_chunked_equals_unchunked():
 @pytest.mark.parametrize("rule", ["vfh", "swept"])
 def test_accessible_one_equals_the_robot_row(rule):
     """The search phase's robot-row kernel equals row M of the full T-graph, padding included."""
-    from jaxretrieve._tgraph import TGraphSettings, accessible_one
+    from jaxretrieve.geometry._tgraph import TGraphSettings, accessible_one
 
     for n, seed in ((12, 3), (20, 4)):
         sc = jr.sample_scenes(seed, 400, n, max_objects=22)

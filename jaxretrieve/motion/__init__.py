@@ -1,7 +1,9 @@
 """Motion layer (DESIGN.md "Motion"): a JACO2-class arm in MJCF, side grasps and IK with mink,
 joint-space RRTConnect (OMPL) with MuJoCo collision checking, and the planners' motion oracle.
 
-Imports mujoco, mink and ompl; `import jaxretrieve` does not import this package.
+Imports mujoco, mink and ompl (the 'motion' extra: without it, importing this package raises one
+line naming the extra); `import jaxretrieve` does not import this package. The paper's experiment
+with motion planning lives with the experiments: `jaxretrieve.experiments.run_tamp_experiment`.
 
     from jaxretrieve.motion import OmplMotionOracle, instance_seed, plan_with_motion
     result = jr.plan_scene(scene, settings, oracle=OmplMotionOracle())
@@ -11,6 +13,7 @@ Imports mujoco, mink and ompl; `import jaxretrieve` does not import this package
 unless a wall-clock safety cap fires (`_tamp.py`, `_oracle.py`).
 """
 
+from . import _requires  # noqa: F401  (first: one line naming the extra if one is missing)
 from ._ik import GraspPoses as GraspPoses
 from ._ik import GraspSettings as GraspSettings
 from ._ik import IKResult as IKResult
@@ -33,19 +36,19 @@ from ._robot import ModelIndex as ModelIndex
 from ._robot import arm_model_xml as arm_model_xml
 from ._robot import build_model as build_model
 from ._robot import dh_transforms as dh_transforms
+from ._rrt import DEFAULT_MAX_CHECKS as DEFAULT_MAX_CHECKS
 from ._rrt import CollisionChecker as CollisionChecker
 from ._rrt import densify as densify
 from ._rrt import path_collision_free as path_collision_free
 from ._rrt import plan_joint_path as plan_joint_path
 from ._rrt import seed_ompl as seed_ompl
 from ._rrt import set_ompl_log_level as set_ompl_log_level
-from ._tamp import format_tamp_table as format_tamp_table
 from ._tamp import instance_seed as instance_seed
 from ._tamp import plan_with_motion as plan_with_motion
-from ._tamp import run_tamp_experiment as run_tamp_experiment
 from ._tamp import trajectory_digest as trajectory_digest
 
 __all__ = [
+    "DEFAULT_MAX_CHECKS",
     "JACO2_CURVED_DH",
     "JACO2_SPHERICAL_DH",
     "JOINT_LIMITS_CURVED_RAD",
@@ -67,14 +70,12 @@ __all__ = [
     "densify",
     "dh_transforms",
     "drop_pose",
-    "format_tamp_table",
     "hand_rotation",
     "home_pose",
     "instance_seed",
     "path_collision_free",
     "plan_joint_path",
     "plan_with_motion",
-    "run_tamp_experiment",
     "seed_ompl",
     "set_ompl_log_level",
     "side_grasp_poses",

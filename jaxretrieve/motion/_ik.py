@@ -30,7 +30,7 @@ import mink
 import mujoco
 import numpy as np
 
-from .._scene import Scene
+from ..scene._scene import Scene
 from ._robot import ArmSettings, ModelIndex
 
 __all__ = [

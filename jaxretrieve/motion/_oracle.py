@@ -31,8 +31,17 @@ import time
 
 import numpy as np
 
-from .._scene import Scene
-from ..reference import VFH_HALF_RANGE_RAD, VFH_N_DIRECTIONS, _walls_numpy
+from ..geometry._cone import (
+    CONE_RAD,
+    N_DIRECTIONS,
+    STEP_RAD,
+    blocked_half_width,
+    blocks,
+    grown_radii,
+    wall_disks_f64,
+)
+from ..geometry._tgraph import TGraphSettings
+from ..scene._scene import Scene
 from ._ik import (
     GraspSettings,
     IKSettings,
@@ -110,19 +119,18 @@ def tgraph_free_deviations_deg(
     radius = np.asarray(scene.radius, float)[present]
     others = np.flatnonzero(present) != obj
     r_max, r_bar = float(radius.max()), float(radius.mean())
-    walls, _ = _walls_numpy(float(scene.shelf_size[0]), float(scene.shelf_size[1]), r_bar)
-    grow = robot_size + safety_margin + r_max
+    walls, _ = wall_disks_f64(float(scene.shelf_size[0]), float(scene.shelf_size[1]), r_bar)
     centres = np.concatenate([xy[others], walls])
-    rho = np.concatenate([radius[others], np.full(len(walls), 2.0 * r_bar)]) + grow
+    wall_r = np.full(len(walls), 2.0 * r_bar)
+    rho = grown_radii(np, radius[others], wall_r, robot_size, safety_margin, r_max)
     p_s, p_t = np.asarray(scene.xy[obj], float), np.asarray(scene.robot_xy, float)
     u, v = p_t - p_s, centres - p_s
     d = np.hypot(v[:, 0], v[:, 1])
     near = d <= np.hypot(*u) + robot_size + safety_margin
     beta = np.arctan2(u[0] * v[:, 1] - u[1] * v[:, 0], u @ v.T)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        lam = np.where(rho >= d, np.pi / 2, np.arcsin(np.minimum(rho / d, 1.0)))
-    theta = np.linspace(-VFH_HALF_RANGE_RAD, VFH_HALF_RANGE_RAD, VFH_N_DIRECTIONS)
-    blocked = (np.abs(theta[:, None] - beta[None, near]) <= lam[None, near]).any(axis=1)
+    lam = blocked_half_width(np, rho, d)
+    theta = np.linspace(-CONE_RAD, CONE_RAD, N_DIRECTIONS)
+    blocked = blocks(np, theta[:, None], beta[None, near], lam[None, near]).any(axis=1)
     return np.degrees(theta[~blocked])
 
 
@@ -252,8 +260,8 @@ class OmplMotionOracle:
         hand_z_max_in_shelf_m: float | None = 0.09,
         segment_time_limit_s: float = 10.0,
         rrt_max_checks: int = DEFAULT_MAX_CHECKS,
-        robot_size: float = 0.035,
-        safety_margin: float = 0.002,
+        robot_size: float = TGraphSettings.robot_size,
+        safety_margin: float = TGraphSettings.safety_margin,
         ik_restarts: int = 6,
         return_home: bool = True,
         seed: int = 0,
@@ -390,7 +398,7 @@ class OmplMotionOracle:
                 scene, present, obj, self.robot_size, self.safety_margin
             )
             if free.size:
-                step = np.degrees(2 * VFH_HALF_RANGE_RAD / (VFH_N_DIRECTIONS - 1))
+                step = np.degrees(STEP_RAD)
                 runs = np.split(free, np.flatnonzero(np.diff(free) > 1.5 * step) + 1)
                 widest = max(runs, key=len)  # first of equally wide runs
                 out.append(float(widest[(len(widest) - 1) // 2]))

@@ -82,7 +82,7 @@ import math
 import mujoco
 import numpy as np
 
-from .._scene import Scene
+from ..scene._scene import Scene
 
 __all__ = [
     "ArmSettings",

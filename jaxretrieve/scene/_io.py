@@ -20,13 +20,13 @@ from __future__ import annotations
 import json
 import math
 import os
-import tempfile
 from collections.abc import Iterable, Iterator
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from .._util import atomic_write
 from ._scene import Scene, SceneBatch
 
 __all__ = [
@@ -35,7 +35,6 @@ __all__ = [
     "scene_from_json",
     "scene_to_json",
     "write_scenes",
-    "atomic_write_text",
 ]
 
 SCENE_FORMAT = "jaxretrieve.scene/1"
@@ -185,29 +184,6 @@ def read_scenes(path: str | os.PathLike) -> list[Scene]:
     return scenes
 
 
-def atomic_write_text(path: str | os.PathLike, chunks: Iterable[str]) -> None:
-    """Writes text to `path` atomically (temp file in the same folder, fsync, rename)."""
-    path = Path(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent or ".")
-    try:
-        # mkstemp creates 0600; give the file the mode a plain open() would (0666 & ~umask).
-        umask = os.umask(0)
-        os.umask(umask)
-        os.fchmod(fd, 0o666 & ~umask)
-        with os.fdopen(fd, "w", encoding="utf-8") as f:
-            for chunk in chunks:
-                f.write(chunk)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except FileNotFoundError:
-            pass
-        raise
-
-
 def write_scenes(
     path: str | os.PathLike,
     scenes: SceneBatch | Iterable[Scene],
@@ -232,5 +208,5 @@ def write_scenes(
     else:
         payload = objs[0] if len(objs) == 1 else objs
         chunks = iter([json.dumps(payload, indent=1) + "\n"])
-    atomic_write_text(path, chunks)
+    atomic_write(path, chunks)
     return len(objs)

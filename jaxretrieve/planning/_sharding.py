@@ -16,15 +16,16 @@ import jax
 import jax.numpy as jnp
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
+from ..geometry._tgraph import TGraphSettings, tgraph_kernel
+from ..scene._scene import SceneBatch
 from ._batched import (
     BatchPlanResult,
     _plan_batch_core,
     batch_tgraph_settings,
     default_slots,
 )
-from ._planners import PlannerSettings, vfh_half_width
-from ._scene import SceneBatch
-from ._tgraph import TGraphSettings, tgraph_kernel
+from ._kernels import vfh_half_width
+from ._settings import PlannerSettings
 
 __all__ = [
     "batch_mesh",
@@ -80,9 +81,9 @@ def tgraph_kernel_sharded(scenes, settings: TGraphSettings, mesh: Mesh):
 
 def tgraph_sharded(
     scenes: SceneBatch,
-    edge_rule: str = "vfh",
-    robot_size: float = 0.035,
-    safety_margin: float = 0.002,
+    edge_rule: str = TGraphSettings.edge_rule,
+    robot_size: float = TGraphSettings.robot_size,
+    safety_margin: float = TGraphSettings.safety_margin,
     mesh: Mesh | None = None,
 ) -> jax.Array:
     """`tgraph` with the batch axis sharded over the mesh's devices; same result as `tgraph`."""

@@ -63,7 +63,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._scene import DEFAULT_SHELF_SIZE, SceneBatch
+from .._util import map_chunked
+from ..scene._scene import DEFAULT_SHELF_SIZE, SceneBatch
 
 __all__ = [
     "CASES",
@@ -548,12 +549,7 @@ def resense_one(known, camera_xyz, xy, radius, height, present, settings: Percep
 # --------------------------------------------------------------------------------------------
 
 
-def _map_scenes(fn, args, chunk: int):
-    """vmap of `fn` over the leading axis, in `lax.map` steps of `chunk` scenes when larger."""
-    b = args[0].shape[0]
-    if chunk <= 0 or b <= chunk:
-        return jax.vmap(fn)(*args)
-    return jax.lax.map(lambda a: fn(*a), args, batch_size=chunk)
+_map_scenes = map_chunked
 
 
 def _check_scenes(scenes: Any) -> tuple[int, int]:

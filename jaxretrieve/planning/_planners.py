@@ -22,22 +22,20 @@ from functools import partial
 from typing import Any
 
 import jax
-import jax.numpy as jnp
 import numpy as np
 
-from . import _perception as P
-from ._relocpath import _reloc_path_one
-from ._scene import Scene, SceneBatch
-from ._tgraph import (
-    CONE_RAD,
-    N_DIRECTIONS,
-    TGraphSettings,
-    _scene_radius_stats,
-    _tgraph_swept_one,
-    _tgraph_vfh_one,
-    _wall_counts,
-    _wall_disks,
+from ..geometry._tgraph import TGraphSettings, resolve_tgraph_settings
+from ..perception import _perception as P
+from ..scene._scene import Scene, SceneBatch
+from ._kernels import (
+    corridor_one,
+    graph_one,
+    path_one,
+    vfh_blockers_one,
+    vfh_order_one,
+    vfh_static_half_width,
 )
+from ._settings import CASES, PLANNERS, REPLAN_MODES, PlannerSettings
 
 __all__ = [
     "CASES",
@@ -51,71 +49,6 @@ __all__ = [
     "plan_scene",
     "random_failure",
 ]
-
-PLANNERS = ("proposed", "distance", "vfh")
-CASES = ("I", "II", "III")
-REPLAN_MODES = ("always", "on_change")
-VOLUME_METRICS = ("voxel", "authors")
-_VFH_STEP_RAD = 2.0 * CONE_RAD / (N_DIRECTIONS - 1)
-
-
-@dataclasses.dataclass(frozen=True)
-class PlannerSettings:
-    """Settings of a planning run (hashable: static under jit).
-
-    Attributes:
-        planner: "proposed" (RelocPlanner, Alg. 4 + BasePlanner, Alg. 3), "distance" or "vfh".
-        case: "I" (all known), "II" (20% hidden), "III" (only seen objects known).
-        replan: "always" (Alg. 3 as written: rebuild after every removal) or "on_change" (follow
-            the current path; rebuild after a motion failure or a newly revealed object).
-        edge_rule, robot_size, safety_margin: T-graph settings (`jaxretrieve.tgraph`).
-        volume_metric: Case III search score, "voxel" (revealed occluded volume) or "authors"
-            (the authors' closed form).
-        perception: visibility / voxel settings.
-        time_limit_s: per-instance limit of task and motion planning together.
-        corridor_width_m, corridor_step_m: Distance baseline corridor (6 cm, +2 cm per failure).
-        vfh_range_deg, vfh_range_step_deg: VFH+ angle range (90 deg, +10 deg per failure).
-    """
-
-    planner: str = "proposed"
-    case: str = "I"
-    replan: str = "always"
-    edge_rule: str = "vfh"
-    robot_size: float = 0.035
-    safety_margin: float = 0.002
-    volume_metric: str = "voxel"
-    perception: P.PerceptionSettings = P.PerceptionSettings()
-    time_limit_s: float = 60.0
-    corridor_width_m: float = 0.06
-    corridor_step_m: float = 0.02
-    vfh_range_deg: float = 90.0
-    vfh_range_step_deg: float = 10.0
-
-    def __post_init__(self):
-        for name, allowed in (
-            ("planner", PLANNERS),
-            ("case", CASES),
-            ("replan", REPLAN_MODES),
-            ("volume_metric", VOLUME_METRICS),
-        ):
-            if getattr(self, name) not in allowed:
-                raise ValueError(f"{name}: expected one of {allowed}, got {getattr(self, name)!r}")
-        if self.planner != "proposed" and self.case == "III":
-            raise ValueError(
-                f"planner {self.planner!r} needs the target's pose: it cannot run Case III "
-                "(the paper compares the baselines in Cases I and II only)"
-            )
-        TGraphSettings(self.edge_rule, self.robot_size, self.safety_margin)  # validates
-        for name in (
-            "time_limit_s",
-            "corridor_width_m",
-            "corridor_step_m",
-            "vfh_range_deg",
-            "vfh_range_step_deg",
-        ):
-            v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
-                raise ValueError(f"{name}: expected a finite number > 0, got {v!r}")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -205,121 +138,6 @@ class random_failure:
 # ----------------------------------------------------------------------------------------------
 
 
-def planner_tgraph_settings(
-    settings: PlannerSettings, radius_min: float, shelf_max
-) -> TGraphSettings:
-    """T-graph settings whose static wall-disk bounds hold for every subset of the objects.
-
-    Removing objects changes r_bar, hence the wall-disk count; r_bar >= the smallest radius.
-    """
-    tg = TGraphSettings(settings.edge_rule, settings.robot_size, settings.safety_margin, chunk=0)
-    if settings.edge_rule != "vfh":
-        return tg
-    side, back = _wall_counts(jnp.asarray(shelf_max, jnp.float32), jnp.float32(radius_min))
-    return dataclasses.replace(tg, side_points=int(side), back_points=int(back))
-
-
-def graph_one(shelf, robot, xy, radius, mask, tg: TGraphSettings):
-    """T-graph (M+1, M+1) of the objects in `mask` (the planner's model)."""
-    one = _tgraph_vfh_one if tg.edge_rule == "vfh" else _tgraph_swept_one
-    return one(shelf, robot, xy, radius, mask, tg)
-
-
-def path_one(adj, robot, xy, target, cut):
-    """RelocPath on `adj` with the robot edges of `cut` (M,) removed: (seq (M,), n, reachable)."""
-    m = xy.shape[0]
-    keep = jnp.concatenate([~cut, jnp.ones((1,), bool)])
-    adj = adj.at[m, :].set(adj[m, :] & keep).at[:, m].set(adj[:, m] & keep)
-    nodes = jnp.concatenate([xy, robot[None, :]], axis=0)
-    return _reloc_path_one(adj, nodes, target)
-
-
-def corridor_one(robot, xy, radius, mask, target, width):
-    """Distance baseline: (M,) removal order keys; inf = not in the corridor.
-
-    Obstacles (in `mask`, not the target) whose centre lies closer than width/2 + r_k to the
-    segment robot -> target, ordered by distance from the robot point (then slot index).
-    """
-    a, b = robot, xy[target]
-    ab = b - a
-    ac = xy - a
-    u = jnp.clip((ac @ ab) / jnp.maximum(ab @ ab, 1e-30), 0.0, 1.0)
-    d = jnp.linalg.norm(ac - u[:, None] * ab[None, :], axis=1)
-    m = xy.shape[0]
-    inside = mask & (jnp.arange(m) != target) & (d < width / 2 + radius)
-    return jnp.where(inside, jnp.linalg.norm(ac, axis=1), jnp.inf)
-
-
-def vfh_blockers_one(shelf, robot, xy, radius, mask, range_rad, tg: TGraphSettings, n_half: int):
-    """VFH+ baseline: (M, M) bool, row o = blockers of object o (all False: o is accessible).
-
-    From each object o, candidate directions o -> robot rotated by i * step for |i| <= n_half
-    with |i * step| <= range/2 (step: the T-graph cone's, 60/59 deg). Obstacles as in the `vfh`
-    T-graph rule (known objects except o, wall disks, grown by r_r + r_s + r_k + r_max, only those
-    within |p_R - p_o| + r_r + r_s of p_o). A direction blocked by a wall disk is unusable. If a
-    usable direction is blocked by no object, o is accessible; otherwise its blockers are the
-    objects blocking the usable direction with the fewest blockers (ties: smallest |i|, then
-    negative i first). If no direction is usable, o has no removable blockers (and no way out).
-    """
-    m = xy.shape[0]
-    r_r, r_s = tg.robot_size, tg.safety_margin
-    r_max, r_bar = _scene_radius_stats(radius, mask)
-    wall_xy, wall_r, wall_ok = _wall_disks(shelf, r_bar, tg.side_points, tg.back_points)
-    obs_xy = jnp.concatenate([xy, wall_xy], axis=0)  # (K, 2)
-    obs_ok = jnp.concatenate([mask, wall_ok])
-    is_wall = jnp.concatenate([jnp.zeros((m,), bool), jnp.ones(wall_ok.shape, bool)])
-    rho = r_r + r_s + r_max + jnp.concatenate([radius, wall_r])
-    v = obs_xy[None, :, :] - xy[:, None, :]  # (O, K, 2) from object o to obstacle k
-    d = jnp.linalg.norm(v, axis=-1)
-    to_robot = robot[None, :] - xy  # (O, 2)
-    heading = jnp.arctan2(to_robot[:, 1], to_robot[:, 0])
-    d_max = jnp.linalg.norm(to_robot, axis=-1) + r_r + r_s
-    beta = jnp.arctan2(v[..., 1], v[..., 0]) - heading[:, None]
-    beta = jnp.where(beta > jnp.pi, beta - 2 * jnp.pi, beta)
-    beta = jnp.where(beta < -jnp.pi, beta + 2 * jnp.pi, beta)
-    lam = jnp.where(
-        rho[None, :] >= d,
-        jnp.pi / 2,
-        jnp.arcsin(jnp.minimum(rho[None, :] / jnp.where(d > 0, d, 1.0), 1.0)),
-    )
-    not_self = jnp.arange(obs_xy.shape[0])[None, :] != jnp.arange(m)[:, None]
-    considered = obs_ok[None, :] & not_self & (d <= d_max[:, None])  # (O, K)
-    offsets = jnp.arange(-n_half, n_half + 1)
-    phi = offsets * _VFH_STEP_RAD  # (J,)
-    in_range = jnp.abs(phi) <= range_rad / 2 + 1e-9
-    blocks = considered[:, None, :] & (
-        jnp.abs(phi[None, :, None] - beta[:, None, :]) <= lam[:, None, :]
-    )  # (O, J, K)
-    wall_blocked = jnp.any(blocks & is_wall[None, None, :], axis=2)
-    n_obj = jnp.sum(blocks & ~is_wall[None, None, :], axis=2)
-    usable = in_range[None, :] & ~wall_blocked  # (O, J)
-    big = jnp.int32(10 * (2 * n_half + 1) * (m + 1))
-    # Rank: blocker count, then |i|, then i (negative first).
-    rank = jnp.where(usable, n_obj * (4 * n_half + 4) + 2 * jnp.abs(offsets) + (offsets > 0), big)
-    best = jnp.argmin(rank, axis=1)  # (O,)
-    any_usable = jnp.any(usable, axis=1)
-    chosen = jnp.take_along_axis(blocks, best[:, None, None], axis=1)[:, 0, :m]  # (O, M)
-    return chosen & any_usable[:, None] & mask[None, :] & mask[:, None]
-
-
-def vfh_order(blockers: np.ndarray, robot: np.ndarray, xy: np.ndarray, target: int) -> list[int]:
-    """Depth-first removal order: each blocker's own blockers first (nearest to the robot first),
-    then the blocker; the target last. Objects already on the list are not revisited."""
-    dist = np.linalg.norm(xy - robot, axis=1)
-    order: list[int] = []
-    visited = {target}
-
-    def visit(o: int) -> None:
-        for b in sorted(np.flatnonzero(blockers[o]).tolist(), key=lambda k: (dist[k], k)):
-            if b not in visited:
-                visited.add(b)
-                visit(b)
-        order.append(o)
-
-    visit(target)
-    return order
-
-
 @partial(jax.jit, static_argnames=("tg",))
 def _j_graph_path(shelf, robot, xy, radius, mask, cut, target, tg):
     adj = graph_one(shelf, robot, xy, radius, mask, tg)
@@ -348,8 +166,9 @@ _j_corridor = jax.jit(corridor_one)
 
 
 @partial(jax.jit, static_argnames=("tg", "n_half"))
-def _j_vfh_blockers(shelf, robot, xy, radius, mask, range_rad, tg, n_half):
-    return vfh_blockers_one(shelf, robot, xy, radius, mask, range_rad, tg, n_half)
+def _j_vfh_plan(shelf, robot, xy, radius, mask, range_rad, target, tg, n_half):
+    blockers = vfh_blockers_one(shelf, robot, xy, radius, mask, range_rad, tg, n_half)
+    return vfh_order_one(blockers, robot, xy, target)
 
 
 # ----------------------------------------------------------------------------------------------
@@ -570,31 +389,14 @@ def _distance_planner(run: _Run) -> PlanResult:
     )
 
 
-def vfh_half_width(range_deg: float) -> int:
-    """Candidate directions each side of the centre for an angle range (step 60/59 deg)."""
-    return int(math.floor(math.radians(range_deg) / 2 / _VFH_STEP_RAD + 1e-9))
-
-
-def vfh_static_half_width(range_deg: float, initial_deg: float) -> int:
-    """Static candidate count of the per-scene VFH+ kernel for a (widened) range: the half
-    width of the smallest of (initial range, 180, 360 deg) that holds it, so that widening
-    the range recompiles at most twice (warmed up by `warm_up_vfh`). A larger static count
-    gives the same blockers: candidates beyond the range are masked and the rank order
-    (blocker count, |i|, sign) does not depend on it."""
-    for bucket in (initial_deg, 180.0, 360.0):
-        if range_deg <= bucket:
-            return vfh_half_width(bucket)
-    return vfh_half_width(range_deg)
-
-
 def warm_up_vfh(scene: Scene | SceneBatch, settings: PlannerSettings) -> None:
     """Compiles the per-scene VFH+ kernel for every static width a run can use (timings)."""
     batch = scene if isinstance(scene, SceneBatch) else SceneBatch.from_scenes([scene])
     run = _Run(batch, settings, always_feasible, _scene_tgraph_settings(batch, settings))
     for bucket in (settings.vfh_range_deg, 180.0, 360.0):
-        _j_vfh_blockers(
-            run.shelf, run.robot, run.xy, run.radius, run.model(), np.float32(0.0), run.tg,
-            vfh_static_half_width(bucket, settings.vfh_range_deg),
+        _j_vfh_plan(
+            run.shelf, run.robot, run.xy, run.radius, run.model(), np.float32(0.0), run.target,
+            run.tg, vfh_static_half_width(bucket, settings.vfh_range_deg),
         )  # fmt: skip
 
 
@@ -602,19 +404,18 @@ def _vfh_planner(run: _Run) -> PlanResult:
     """VFH+ baseline: blockers depth first, then the target (+10 deg per failure)."""
 
     def removal_list(range_deg):
-        blockers = np.asarray(
-            _j_vfh_blockers(
-                run.shelf,
-                run.robot,
-                run.xy,
-                run.radius,
-                run.model(),
-                np.float32(math.radians(range_deg)),
-                run.tg,
-                vfh_static_half_width(range_deg, run.settings.vfh_range_deg),
-            )
+        seq, n = _j_vfh_plan(
+            run.shelf,
+            run.robot,
+            run.xy,
+            run.radius,
+            run.model(),
+            np.float32(math.radians(range_deg)),
+            run.target,
+            run.tg,
+            vfh_static_half_width(range_deg, run.settings.vfh_range_deg),
         )
-        return vfh_order(blockers, run.robot, run.xy, run.target)
+        return [int(x) for x in np.asarray(seq)[: int(n)]]
 
     s = run.settings
     return _follow_removal_list(
@@ -627,9 +428,7 @@ def _vfh_planner(run: _Run) -> PlanResult:
 
 
 def _scene_tgraph_settings(batch1: SceneBatch, settings: PlannerSettings) -> TGraphSettings:
-    arrays = batch1.to_numpy()
-    radius_min = float(arrays["radius"][0][arrays["valid"][0]].min())
-    return planner_tgraph_settings(settings, radius_min, arrays["shelf_size"][0])
+    return resolve_tgraph_settings(settings.tgraph, batch1, subsets=True)
 
 
 def plan_scene(

@@ -15,16 +15,28 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._scene import SceneBatch
+from .._util import map_chunked
+from ..scene._scene import SceneBatch
+from ._cone import CONE_RAD, N_DIRECTIONS, STEP_RAD, blocked_half_width, grown_radii
 
-__all__ = ["EDGE_RULES", "TGraphSettings", "tgraph", "tgraph_kernel", "wall_point_counts"]
+__all__ = [
+    "EDGE_RULES",
+    "TGraphSettings",
+    "resolve_tgraph_settings",
+    "tgraph",
+    "accessible_one",
+    "radius_stats",
+    "tgraph_kernel",
+    "tgraph_one",
+    "wall_counts",
+    "wall_disks",
+    "wall_point_counts",
+]
 
 EDGE_RULES = ("vfh", "swept")
+"""Names of the T-graph edge rules (DESIGN.md "T-graph")."""
 
-N_DIRECTIONS = 60
-"""Candidate directions of the `vfh` rule, evenly spaced over [-CONE, +CONE] (both ends)."""
-CONE_RAD = math.radians(30.0)
-_STEP_RAD = 2.0 * CONE_RAD / (N_DIRECTIONS - 1)
+_STEP_RAD = STEP_RAD
 _ALL_LO = np.uint32(0xFFFFFFFF)  # directions 0..31
 _ALL_HI = np.uint32((1 << (N_DIRECTIONS - 32)) - 1)  # directions 32..59
 
@@ -32,6 +44,10 @@ _ALL_HI = np.uint32((1 << (N_DIRECTIONS - 32)) - 1)  # directions 32..59
 @dataclasses.dataclass(frozen=True)
 class TGraphSettings:
     """Static settings of the T-graph kernels (hashable: a static argument under jit).
+
+    The one home of the edge rule, r_r and r_s and of their defaults; `PlannerSettings.tgraph`
+    nests it. The default r_r and r_s are the values inside the authors' collision check (the
+    paper's text says 0.05 and 0.005: DESIGN.md, "T-graph").
 
     Attributes:
         edge_rule: "vfh" (default, the paper's check) or "swept" (exact swept disk).
@@ -66,17 +82,17 @@ class TGraphSettings:
 
     def resolve(self, scenes: SceneBatch) -> TGraphSettings:
         """These settings with the static wall-disk bounds that `scenes` needs (host sync)."""
-        return resolve_settings(scenes, self)
+        return resolve_tgraph_settings(self, scenes)
 
 
-def _scene_radius_stats(radius, valid):
+def radius_stats(radius, valid):
     n = jnp.sum(valid)
     r_max = jnp.max(jnp.where(valid, radius, 0.0))
     r_bar = jnp.sum(jnp.where(valid, radius, 0.0)) / jnp.maximum(n, 1)
     return r_max, r_bar
 
 
-def _wall_counts(shelf_size, r_bar):
+def wall_counts(shelf_size, r_bar):
     """Disks per side (left/right) and back wall: ceil(L / g), g = 4 r_bar."""
     g = 4.0 * r_bar
     safe_g = jnp.where(g > 0, g, 1.0)
@@ -85,11 +101,11 @@ def _wall_counts(shelf_size, r_bar):
     return jnp.where(g > 0, n_side, 0), jnp.where(g > 0, n_back, 0)
 
 
-def _wall_disks(shelf_size, r_bar, side_points: int, back_points: int):
+def wall_disks(shelf_size, r_bar, side_points: int, back_points: int):
     """Wall disk centres (K_w, 2), radii (K_w,) and validity (K_w,) of one scene."""
     width, depth = shelf_size[0], shelf_size[1]
     g = 4.0 * r_bar
-    n_side, n_back = _wall_counts(shelf_size, r_bar)
+    n_side, n_back = wall_counts(shelf_size, r_bar)
 
     def chain(n, count, start, end):
         i = jnp.arange(count, dtype=jnp.float32)
@@ -147,28 +163,25 @@ def _vfh_free(
     settings: TGraphSettings,
     src: np.ndarray,
     dst: np.ndarray,
-    *,
-    k_major: bool = False,
-    variadic: bool = True,
 ):
     """(len(src), len(dst)) bool: some candidate direction of the `vfh` cone from node src[i]
     towards node dst[j] is clear, for static node index lists `src`, `dst` (node M = robot).
 
     Angles are in direction steps; per (source, goal, obstacle) the blocked candidates form an
-    index range turned into a 60-bit mask (two uint32 words), ORed over obstacles. `k_major` and
-    `variadic` select the memory layout and reduction form (kept for bench/vfh_variants.py).
+    index range turned into a 60-bit mask (two uint32 words), ORed over obstacles (one fused
+    variadic reduction over the trailing obstacle axis).
     Pairs with s == t or padded nodes are not masked here (see `_tgraph_vfh_one`).
     """
     m = xy.shape[0]
     r_r, r_s = settings.robot_size, settings.safety_margin
-    r_max, r_bar = _scene_radius_stats(radius, valid)
-    wall_xy, wall_r, wall_ok = _wall_disks(
+    r_max, r_bar = radius_stats(radius, valid)
+    wall_xy, wall_r, wall_ok = wall_disks(
         shelf_size, r_bar, settings.side_points, settings.back_points
     )
     nodes = jnp.concatenate([xy, robot_xy[None, :]], axis=0)  # (M + 1, 2)
     obs_xy = jnp.concatenate([xy, wall_xy], axis=0)  # (K, 2): objects first, then wall disks
     obs_ok = jnp.concatenate([valid, wall_ok])
-    rho = r_r + r_s + r_max + jnp.concatenate([radius, wall_r])  # (K,) grown radii
+    rho = grown_radii(jnp, radius, wall_r, r_r, r_s, r_max)  # (K,)
     # Node id of each obstacle (-1 for wall disks): s and t are never their own obstacles.
     obs_node = jnp.concatenate([jnp.arange(m), jnp.full(wall_ok.shape, -1)])
     src_idx, dst_idx = jnp.asarray(src), jnp.asarray(dst)
@@ -178,8 +191,7 @@ def _vfh_free(
     v = obs_xy[None, :, :] - src_xy[:, None, :]  # (S, K, 2)
     d_sk = jnp.sqrt(v[..., 0] ** 2 + v[..., 1] ** 2)
     bearing_sk = jnp.arctan2(v[..., 1], v[..., 0]) / _STEP_RAD
-    ratio = rho[None, :] / jnp.where(d_sk > 0, d_sk, 1.0)
-    half = jnp.where(rho[None, :] >= d_sk, jnp.pi / 2, jnp.arcsin(jnp.minimum(ratio, 1.0)))
+    half = blocked_half_width(jnp, rho[None, :], d_sk)
     # An obstacle that is padding, or the source itself, blocks nothing: an empty interval.
     usable = obs_ok[None, :] & (obs_node[None, :] != src_idx[:, None])
     half_sk = jnp.where(usable, half / _STEP_RAD, -4.0 * _TURN_STEPS)
@@ -193,19 +205,11 @@ def _vfh_free(
     d_max = d_st + r_r + r_s
 
     # Per (s, t, k): bearing of k seen from s relative to s -> t, wrapped to half a turn, and
-    # the candidate indices it blocks, [lo, hi].
-    if k_major:  # (K, S, T)
-        ex = lambda a_sk: jnp.transpose(a_sk)[:, :, None]  # noqa: E731
-        pair = lambda a_st: a_st[None, :, :]  # noqa: E731
-        k_of = obs_node[:, None, None]
-        t_of = dst_idx[None, None, :]
-        axis = 0
-    else:  # (S, T, K)
-        ex = lambda a_sk: a_sk[:, None, :]  # noqa: E731
-        pair = lambda a_st: a_st[:, :, None]  # noqa: E731
-        k_of = obs_node[None, None, :]
-        t_of = dst_idx[None, :, None]
-        axis = 2
+    # the candidate indices it blocks, [lo, hi]; arrays (S, T, K).
+    ex = lambda a_sk: a_sk[:, None, :]  # noqa: E731
+    pair = lambda a_st: a_st[:, :, None]  # noqa: E731
+    k_of = obs_node[None, None, :]
+    t_of = dst_idx[None, :, None]
     beta = ex(bearing_sk) - pair(heading_st)
     beta = jnp.where(beta > _TURN_STEPS / 2, beta - _TURN_STEPS, beta)
     beta = jnp.where(beta < -_TURN_STEPS / 2, beta + _TURN_STEPS, beta)
@@ -214,11 +218,7 @@ def _vfh_free(
     lo = jnp.where(considered, lo, N_DIRECTIONS).astype(jnp.int32)  # not considered: empty
     hi = jnp.clip(jnp.floor(beta + ex(hi_off)), -1, N_DIRECTIONS - 1).astype(jnp.int32)
     word_lo, word_hi = _range_words(lo, hi)
-    if variadic:
-        blocked_lo, blocked_hi = _or_reduce((word_lo, word_hi), axis)
-    else:
-        blocked_lo = jax.lax.reduce(word_lo, np.uint32(0), jax.lax.bitwise_or, (axis,))
-        blocked_hi = jax.lax.reduce(word_hi, np.uint32(0), jax.lax.bitwise_or, (axis,))
+    blocked_lo, blocked_hi = _or_reduce((word_lo, word_hi), 2)
     return (blocked_lo != _ALL_LO) | (blocked_hi != _ALL_HI)
 
 
@@ -229,18 +229,12 @@ def _tgraph_vfh_one(
     radius,
     valid,
     settings: TGraphSettings,
-    *,
-    k_major: bool = False,
-    variadic: bool = True,
 ):
     """Adjacency (M+1, M+1) of one scene under the `vfh` rule: an edge needs a clear direction
     both ways (s -> t and t -> s)."""
     m = xy.shape[0]
     every = np.arange(m + 1)
-    free = _vfh_free(
-        shelf_size, robot_xy, xy, radius, valid, settings, every, every,
-        k_major=k_major, variadic=variadic,
-    )  # fmt: skip
+    free = _vfh_free(shelf_size, robot_xy, xy, radius, valid, settings, every, every)
     node_ok = jnp.concatenate([valid, jnp.ones((1,), bool)])
     pair_ok = node_ok[:, None] & node_ok[None, :] & ~jnp.eye(m + 1, dtype=bool)
     return free & free.T & pair_ok
@@ -274,7 +268,7 @@ def _swept_edges(shelf_size, robot_xy, xy, radius, valid, settings, *, robot_row
     pairs (k, robot) for k < M (M,) bool."""
     m = xy.shape[0]
     r_r, r_s = settings.robot_size, settings.safety_margin
-    r_max, _ = _scene_radius_stats(radius, valid)
+    r_max, _ = radius_stats(radius, valid)
     r_g = r_max + r_r + r_s
     nodes = jnp.concatenate([xy, robot_xy[None, :]], axis=0)
     node_ok = jnp.concatenate([valid, jnp.ones((1,), bool)])
@@ -311,6 +305,12 @@ def _tgraph_swept_one(shelf_size, robot_xy, xy, radius, valid, settings: TGraphS
     return jnp.concatenate([edge, jnp.zeros((1,), bool)])[pair_id]
 
 
+def tgraph_one(shelf_size, robot_xy, xy, radius, valid, settings: TGraphSettings):
+    """Adjacency (M+1, M+1) of one scene (the objects in `valid`) under `settings.edge_rule`."""
+    one = _tgraph_vfh_one if settings.edge_rule == "vfh" else _tgraph_swept_one
+    return one(shelf_size, robot_xy, xy, radius, valid, settings)
+
+
 @partial(jax.jit, static_argnames=("settings",))
 def tgraph_kernel(scenes: SceneBatch, settings: TGraphSettings) -> jax.Array:
     """Jitted batched T-graph, bool (B, M+1, M+1), for use inside other jitted code.
@@ -318,19 +318,14 @@ def tgraph_kernel(scenes: SceneBatch, settings: TGraphSettings) -> jax.Array:
     No checks and no host synchronisation: `settings` must come from `settings.resolve(scenes)`
     (for `vfh` it carries the static wall-disk counts). See `tgraph` for the convenience layer.
     """
-    one = _tgraph_vfh_one if settings.edge_rule == "vfh" else _tgraph_swept_one
     args = (scenes.shelf_size, scenes.robot_xy, scenes.xy, scenes.radius, scenes.valid)
-    batched = jax.vmap(lambda sh, rb, xy, r, ok: one(sh, rb, xy, r, ok, settings))
-    b = scenes.xy.shape[0]
-    if settings.chunk <= 0 or b <= settings.chunk:
-        return batched(*args)
-    return jax.lax.map(lambda a: one(*a, settings), args, batch_size=settings.chunk)
+    return map_chunked(lambda *a: tgraph_one(*a, settings), args, settings.chunk)
 
 
 @jax.jit
 def _max_wall_counts(scenes: SceneBatch):
-    _, r_bar = jax.vmap(_scene_radius_stats)(scenes.radius, scenes.valid)
-    n_side, n_back = jax.vmap(_wall_counts)(scenes.shelf_size, r_bar)
+    _, r_bar = jax.vmap(radius_stats)(scenes.radius, scenes.valid)
+    n_side, n_back = jax.vmap(wall_counts)(scenes.shelf_size, r_bar)
     return jnp.max(n_side), jnp.max(n_back)
 
 
@@ -340,14 +335,43 @@ def wall_point_counts(scenes: SceneBatch) -> tuple[int, int]:
     return int(n_side), int(n_back)
 
 
-def resolve_settings(scenes: SceneBatch, settings: TGraphSettings) -> TGraphSettings:
-    """Fills the static wall-disk bounds of `vfh` from the batch (rounded up to limit retraces)."""
+def resolve_tgraph_settings(
+    settings: TGraphSettings,
+    scenes: SceneBatch | None = None,
+    *,
+    subsets: bool = False,
+    radius_min: float | None = None,
+    shelf_max=None,
+) -> TGraphSettings:
+    """The one resolver of the static wall-disk bounds of the `vfh` kernels.
+
+    - `subsets=False`: the largest (side, back) counts the scenes of `scenes` need (T-graphs of
+      whole scenes; one host sync; `settings.chunk` kept).
+    - `subsets=True`: counts that hold for every subset of the objects (the planners remove
+      objects; r_bar >= the smallest radius), from the smallest valid radius and the largest
+      shelf of `scenes`, or from `radius_min` and `shelf_max` when given (e.g. the bounds of a
+      scene distribution); for the planners' one-scene kernels (`chunk=0`).
+
+    Counts are never lowered below those already in `settings`; `swept` needs none (0, 0).
+    """
+    if subsets:
+        settings = dataclasses.replace(settings, chunk=0)
     if settings.edge_rule != "vfh":
         return dataclasses.replace(settings, side_points=0, back_points=0)
-    n_side, n_back = wall_point_counts(scenes)
-    need_side = max(settings.side_points, n_side)
-    need_back = max(settings.back_points, n_back)
-    return dataclasses.replace(settings, side_points=need_side, back_points=need_back)
+    if not subsets:
+        n_side, n_back = wall_point_counts(scenes)
+    else:
+        if radius_min is None or shelf_max is None:
+            a = scenes.to_numpy()
+            radius_min = float(a["radius"][a["valid"]].min())
+            shelf_max = a["shelf_size"].max(axis=0)
+        side, back = wall_counts(jnp.asarray(shelf_max, jnp.float32), jnp.float32(radius_min))
+        n_side, n_back = int(side), int(back)
+    return dataclasses.replace(
+        settings,
+        side_points=max(settings.side_points, n_side),
+        back_points=max(settings.back_points, n_back),
+    )
 
 
 def _check_batch(scenes: SceneBatch) -> None:
@@ -358,9 +382,9 @@ def _check_batch(scenes: SceneBatch) -> None:
 
 def tgraph(
     scenes: SceneBatch,
-    edge_rule: str = "vfh",
-    robot_size: float = 0.035,
-    safety_margin: float = 0.002,
+    edge_rule: str = TGraphSettings.edge_rule,
+    robot_size: float = TGraphSettings.robot_size,
+    safety_margin: float = TGraphSettings.safety_margin,
 ) -> jax.Array:
     """Builds the T-graph of every scene (Alg. 1), batched and jit-compiled, on CPU or GPU.
 
@@ -368,9 +392,9 @@ def tgraph(
         scenes: a `SceneBatch` (B scenes padded to M slots).
         edge_rule: "vfh" (the paper's collision check, default) or "swept" (exact swept disk);
             DESIGN.md gives both rules.
-        robot_size: hand size r_r in metres (default 0.035, the authors' code; the paper's text
-            says 0.05).
-        safety_margin: r_s in metres (default 0.002; the paper's text says 0.005).
+        robot_size: hand size r_r in metres (default: `TGraphSettings`, the authors' code; the
+            paper's text says 0.05).
+        safety_margin: r_s in metres (default: `TGraphSettings`; the paper's text says 0.005).
 
     Returns:
         bool (B, M+1, M+1): node i < M is object slot i, node M is the robot; symmetric, no self
@@ -378,4 +402,4 @@ def tgraph(
     """
     _check_batch(scenes)
     settings = TGraphSettings(edge_rule, float(robot_size), float(safety_margin))
-    return tgraph_kernel(scenes, resolve_settings(scenes, settings))
+    return tgraph_kernel(scenes, resolve_tgraph_settings(settings, scenes))

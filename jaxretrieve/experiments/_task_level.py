@@ -13,9 +13,9 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from ._batched import plan_batch
-from ._planners import PlannerSettings
-from ._scene import sample_scenes
+from ..planning._batched import plan_batch
+from ..planning._planners import PlannerSettings
+from ..scene._scene import sample_scenes
 
 __all__ = [
     "EXPERIMENT_FORMAT",

@@ -72,8 +72,8 @@ def plan_with_motion_rows(
     scenes, start: int, take: int, seed: int, n: int, run_settings
 ) -> list[list[tuple[Any, list]]]:
     """Per run, per row: (PlanResult, trajectories) of scene `start + i` (i < take)."""
-    from .motion._rrt import set_ompl_log_level
-    from .motion._tamp import _oracle_for, capped_caps, instance_seed, plan_with_motion
+    from ..motion._rrt import set_ompl_log_level
+    from ..motion._tamp import _oracle_for, capped_caps, instance_seed, plan_with_motion
 
     set_ompl_log_level("error")
     out = []

@@ -15,18 +15,18 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from . import _perception as P
-from ._planners import (
-    PlannerSettings,
+from ..geometry._tgraph import TGraphSettings, accessible_one, resolve_tgraph_settings
+from ..perception import _perception as P
+from ..scene._scene import SceneBatch, pytree_dataclass
+from ._kernels import (
     corridor_one,
     graph_one,
     path_one,
-    planner_tgraph_settings,
     vfh_blockers_one,
     vfh_half_width,
+    vfh_order_one,
 )
-from ._scene import SceneBatch, pytree_dataclass
-from ._tgraph import TGraphSettings, accessible_one
+from ._settings import PlannerSettings
 
 __all__ = ["REPLANNED", "SEARCHED", "BatchPlanResult", "plan_batch"]
 
@@ -231,7 +231,7 @@ class _Machine:
             self.tg,
             self.n_half,
         )
-        return _vfh_order_one(blockers, robot, xy, target)
+        return vfh_order_one(blockers, robot, xy, target)
 
     def base_step(self, scene, st: _State) -> _State:
         """One pick of BasePlanner (Alg. 3 lines 4-19) or of a baseline's removal list."""
@@ -376,34 +376,6 @@ def _run_batch(scenes, settings: PlannerSettings, tg: TGraphSettings, n_half: in
     )
 
 
-def _vfh_order_one(blockers, robot, xy, target):
-    """Iterative depth-first order of `_planners.vfh_order`: (seq (M+1,), length)."""
-    m = xy.shape[0]
-    key = jnp.linalg.norm(xy - robot[None, :], axis=1)
-    visited0 = jnp.zeros((m,), bool).at[target].set(True)
-    stack0 = jnp.full((m + 1,), -1, jnp.int32).at[0].set(target)
-    order0 = jnp.full((m + 1,), -1, jnp.int32)
-
-    def cond(c):
-        return c[2] > 0
-
-    def body(c):
-        visited, stack, sp, order, n = c
-        top = stack[sp - 1]
-        cand = blockers[top] & ~visited
-        # Next child: smallest (distance, index) among unvisited blockers.
-        child = jnp.argmin(jnp.where(cand, key, jnp.inf)).astype(jnp.int32)
-        has = jnp.any(cand)
-        push = (visited.at[child].set(True), stack.at[sp].set(child), sp + 1, order, n)
-        pop = (visited, stack.at[sp - 1].set(-1), sp - 1, order.at[n].set(top), n + 1)
-        return jax.tree_util.tree_map(lambda a, b: jnp.where(has, a, b), push, pop)
-
-    _, _, _, order, n = jax.lax.while_loop(
-        cond, body, (visited0, stack0, jnp.int32(1), order0, jnp.int32(0))
-    )
-    return order, n
-
-
 @partial(jax.jit, static_argnames=("settings", "tg", "n_half", "slots"))
 def _plan_batch_core(scenes: SceneBatch, settings, tg, n_half, slots):
     sc = (
@@ -432,9 +404,7 @@ def _plan_batch_core(scenes: SceneBatch, settings, tg, n_half, slots):
 
 def batch_tgraph_settings(scenes: SceneBatch, settings: PlannerSettings) -> TGraphSettings:
     """T-graph settings valid for every state a run over `scenes` can reach (host sync)."""
-    a = scenes.to_numpy()
-    radius_min = float(a["radius"][a["valid"]].min())
-    return planner_tgraph_settings(settings, radius_min, a["shelf_size"].max(axis=0))
+    return resolve_tgraph_settings(settings.tgraph, scenes, subsets=True)
 
 
 def default_slots(batch_size: int) -> int:

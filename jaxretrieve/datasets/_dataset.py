@@ -52,7 +52,6 @@ import math
 import os
 import re
 import sys
-import tempfile
 import time
 from collections.abc import Callable, Sequence
 from functools import partial
@@ -64,18 +63,20 @@ import jax.numpy as jnp
 import numpy as np
 from jax.sharding import PartitionSpec
 
-from . import _sharding
-from ._batched import REPLANNED, SEARCHED, default_slots, plan_batch
-from ._io import atomic_write_text
-from ._planners import (
+from .._util import Progress, atomic_write
+from ..geometry._tgraph import resolve_tgraph_settings, tgraph_kernel
+from ..planning import _sharding
+from ..planning._batched import REPLANNED, SEARCHED, default_slots, plan_batch
+from ..planning._kernels import vfh_half_width
+from ..planning._settings import (
     CASES,
     PLANNERS,
     REPLAN_MODES,
     PlannerSettings,
-    planner_tgraph_settings,
-    vfh_half_width,
+    planner_runs,
 )
-from ._scene import (
+from ..planning._sharding import batch_mesh, plan_kernel_sharded, tgraph_kernel_sharded
+from ..scene._scene import (
     _GRID_KEYS,
     SceneBatch,
     SceneDistribution,
@@ -85,8 +86,6 @@ from ._scene import (
     sample_scenes,
     scenes_from_grid,
 )
-from ._sharding import batch_mesh, plan_kernel_sharded, tgraph_kernel_sharded
-from ._tgraph import tgraph_kernel
 
 __all__ = [
     "CARD_NAME",
@@ -298,8 +297,7 @@ def _jsonable(obj: Any) -> Any:
 
 
 def _runs(planners: Sequence[str], cases: Sequence[str]) -> list[tuple[str, str]]:
-    # The baselines need the target's pose: they run Cases I and II only (paper, Sec. V-A).
-    return [(p, c) for p in planners for c in cases if p == "proposed" or c != "III"]
+    return planner_runs(planners, cases)
 
 
 def _is_int(v: Any) -> bool:
@@ -332,7 +330,7 @@ def _parameters(
     settings: PlannerSettings,
     distribution: SceneDistribution,
 ) -> dict[str, Any]:
-    s = dataclasses.asdict(settings)
+    s = settings.to_json()
     for k in ("planner", "case", "replan"):
         s.pop(k)
     return _jsonable(
@@ -368,7 +366,7 @@ def _diff(old: Any, new: Any, prefix: str = "") -> list[str]:
 
 
 def _version() -> str:
-    from . import __version__
+    from .._version import __version__
 
     return __version__
 
@@ -405,7 +403,7 @@ def _manifest(
 def _write_text(path: Path, text: str, what: str) -> None:
     """Atomic text write; an OSError names the file and says the finished shards are intact."""
     try:
-        atomic_write_text(path, [text])
+        atomic_write(path, [text])
     except OSError as exc:
         err = OSError(
             f"{path}: writing {what} failed ({exc.strerror or exc}); finished shards are "
@@ -687,7 +685,9 @@ def _compute_shard(
     # grid radius): one compiled kernel for every batch, results independent of the batch.
     grid = _grid_ints(dist)
     r_min = float(grid_to_metres(np.array([grid["r_lo"]], np.int32), dist.quantum_um)[0])
-    tg_plan = planner_tgraph_settings(runs[0][1], r_min, dist.shelf_size)
+    tg_plan = resolve_tgraph_settings(
+        runs[0][1].tgraph, subsets=True, radius_min=r_min, shelf_max=dist.shelf_size
+    )
     tg_graph = dataclasses.replace(tg_plan, chunk=TGRAPH_CHUNK)
     iu = np.triu_indices(n + 1, 1)
     kernel_s = host_s = 0.0
@@ -793,34 +793,7 @@ def _compute_shard_task(job: dict[str, Any], shard: _Shard) -> tuple[bytes, dict
 def _write_shard(out_dir: Path, name: str, data: bytes) -> None:
     """`name` (relative to DIR) via a hidden temp file in its folder, fsync, rename, fsync the
     folder; the temp file is removed on failure."""
-    path = out_dir / name
-    folder = path.parent
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=folder)
-    try:
-        umask = os.umask(0)
-        os.umask(umask)
-        os.fchmod(fd, 0o666 & ~umask)
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-        try:
-            dfd = os.open(folder, os.O_RDONLY)
-        except OSError:
-            return
-        try:
-            os.fsync(dfd)
-        except OSError:
-            pass
-        finally:
-            os.close(dfd)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except OSError:
-            pass
-        raise
+    atomic_write(out_dir / name, [data], fsync_folder=True)
 
 
 # ----------------------------------------------------------------------------------------------
@@ -880,53 +853,9 @@ class GenerateSummary:
         )
 
 
-class _Progress:
-    """A rich progress bar on stderr (instances, instances/s, ETA), or nothing."""
-
-    def __init__(self, enabled: bool, total: int, done: int):
-        self.bar = None
-        if not (enabled and sys.stderr.isatty()):
-            return
-        try:
-            from rich.console import Console
-            from rich.progress import (
-                BarColumn,
-                MofNCompleteColumn,
-                Progress,
-                ProgressColumn,
-                TextColumn,
-                TimeElapsedColumn,
-                TimeRemainingColumn,
-            )
-            from rich.text import Text
-        except ImportError:
-            return
-
-        class RateColumn(ProgressColumn):
-            def render(self, task):
-                speed = task.finished_speed or task.speed
-                return Text("-- inst/s" if speed is None else f"{speed:,.0f} inst/s")
-
-        self.bar = Progress(
-            TextColumn("generate"),
-            BarColumn(),
-            MofNCompleteColumn(),
-            RateColumn(),
-            TimeElapsedColumn(),
-            TextColumn("ETA"),
-            TimeRemainingColumn(),
-            console=Console(stderr=True),
-        )
-        self.bar.start()
-        self.task = self.bar.add_task("generate", total=total, completed=done)
-
-    def advance(self, n: int) -> None:
-        if self.bar is not None:
-            self.bar.advance(self.task, n)
-
-    def close(self) -> None:
-        if self.bar is not None:
-            self.bar.stop()
+def _Progress(enabled: bool, total: int, done: int) -> Progress:
+    """The progress bar of `generate` (instances, instances/s, ETA), or nothing."""
+    return Progress("generate", total, done, rate="inst", enabled=enabled)
 
 
 # ----------------------------------------------------------------------------------------------
@@ -934,25 +863,46 @@ class _Progress:
 # ----------------------------------------------------------------------------------------------
 
 
+@dataclasses.dataclass(frozen=True)
+class GenerateSpec:
+    """What a dataset holds (the parameters its manifest records; `generate` validates them).
+
+    Attributes:
+        n_objects: object counts N (target included), one set of shards each.
+        count: scenes per N.
+        cases: perception cases, from "I", "II", "III".
+        planners: from "proposed", "distance", "vfh".
+        seed: scene seed in [0, 2**32).
+        shard_size: scenes per shard.
+        replan: "always" or "on_change" (the proposed planner; `PlannerSettings.replan`).
+        motion: "none" (task level, `plan_batch`) or "ompl" (per scene with OMPL RRTConnect).
+        settings: base `PlannerSettings` (T-graph, perception, ...); its planner, case and
+            replan fields are replaced per run. None: the defaults.
+        distribution: the `SceneDistribution`; None: the paper's.
+    """
+
+    n_objects: Sequence[int] = (20,)
+    count: int = 1000
+    cases: Sequence[str] = CASES
+    planners: Sequence[str] = ("proposed",)
+    seed: int = 0
+    shard_size: int = 100000
+    replan: str = "always"
+    motion: str = "none"
+    settings: PlannerSettings | None = None
+    distribution: SceneDistribution | None = None
+
+
 def generate(
     out_dir: str | os.PathLike,
-    n_objects: Sequence[int] = (20,),
-    count: int = 1000,
-    cases: Sequence[str] = ("I", "II", "III"),
-    planners: Sequence[str] = ("proposed",),
-    seed: int = 0,
-    shard_size: int = 100000,
+    spec: GenerateSpec | None = None,
+    *,
     backend: str = "local",
     workers: int = 1,
-    replan: str = "always",
     progress: bool = True,
-    *,
-    motion: str = "none",
     batch_size: int = DEFAULT_BATCH_SIZE,
     devices: int | None = None,
-    settings: PlannerSettings | None = None,
-    distribution: SceneDistribution | None = None,
-    _kernel_path: str = "mesh",
+    **fields: Any,
 ) -> GenerateSummary:
     """Generates (or resumes) a dataset of retrieval problems with T-graphs and task-level plans.
 
@@ -961,8 +911,13 @@ def generate(
     except the baselines in Case III (they need the target's pose: paper, Sec. V-A). Rerunning
     the same call resumes: complete shards (sha256 as in the manifest) are skipped.
 
+    What the dataset holds is a `GenerateSpec`: pass one as `spec`, or its fields as keywords
+    (`generate(out, n_objects=(12,), count=300, cases=("I",))`), or both (keywords replace the
+    spec's fields). The other arguments say how it is computed and do not change the files.
+
     Args:
         out_dir: dataset folder (created if needed).
+        spec: a `GenerateSpec` (default: `GenerateSpec()`).
         n_objects: object counts N (target included), one set of shards each.
         count: scenes per N.
         cases: perception cases, from "I", "II", "III".
@@ -988,8 +943,6 @@ def generate(
         settings: base `PlannerSettings` (edge rule, robot size, perception, ...); its planner,
             case and replan fields are replaced.
         distribution: the `SceneDistribution` (default: the paper's).
-        _kernel_path: "mesh" (the sharded kernels, always used) or "plain" (the one-device
-            kernels without a mesh; kept only so that `bench/generate.py` can compare them).
 
     Returns:
         A `GenerateSummary`.
@@ -1001,6 +954,17 @@ def generate(
         ImportError: backend "ray" without ray installed.
     """
     t_start = time.perf_counter()
+    if spec is None:
+        spec = GenerateSpec()
+    if not isinstance(spec, GenerateSpec):
+        raise ValueError(f"spec: expected a GenerateSpec, got {type(spec).__name__}")
+    unknown = sorted(set(fields) - {f.name for f in dataclasses.fields(GenerateSpec)})
+    if unknown:
+        raise TypeError(f"generate() got unexpected keyword argument(s) {', '.join(unknown)}")
+    spec = dataclasses.replace(spec, **fields)
+    n_objects, count, cases, planners = spec.n_objects, spec.count, spec.cases, spec.planners
+    seed, shard_size, replan, motion = spec.seed, spec.shard_size, spec.replan, spec.motion
+    settings, distribution = spec.settings, spec.distribution
     if motion not in ("none", "ompl"):
         raise ValueError(f"motion: expected 'none' or 'ompl', got {motion!r}")
     if motion == "ompl":
@@ -1028,8 +992,6 @@ def generate(
         raise ValueError(f"seed: expected an integer in [0, 2**32), got {seed!r}")
     if devices is not None and (not _is_int(devices) or devices < 1):
         raise ValueError(f"devices: expected a positive integer or None, got {devices!r}")
-    if _kernel_path not in ("mesh", "plain"):
-        raise ValueError(f"_kernel_path: expected 'mesh' or 'plain', got {_kernel_path!r}")
     # Room for the batch padding: the rounding up to the device count included.
     max_count = 2**31 - batch_size - _MAX_DEVICES
     if count > max_count:
@@ -1138,7 +1100,7 @@ def generate(
         "runs": run_settings,
         "chunk": int(min(batch_size, shard_size, count)),
         "devices": devices,
-        "kernel_path": _kernel_path,
+        "kernel_path": "mesh",
         "motion": motion,
     }
     bar = _Progress(progress, sum(s.rows for s in plan), summary.instances_skipped)

@@ -26,7 +26,7 @@ Two implementations:
   the in-order sums (rounding is monotone, so ``min`` commutes with each ``+ segment``); the
   path is then built node by node taking the smallest successor that still admits a completion
   within the tie threshold, which is exactly the lexicographic rule.
-* `relocpath`: the batched JAX version (float32, `vmap` of `_reloc_path_one` under `jit`): BFS
+* `relocpath`: the batched JAX version (float32, `vmap` of `reloc_path_one` under `jit`): BFS
   hop counts from the robot and to the target by fixed-size frontier expansion, the min-hop DAG
   ``distR(u) + 1 + distT(v) == L``, cost-to-target by relaxation over the DAG, then a forward walk
   from the robot taking ``argmin_w len(v, w) + cost(w)`` (ties: the smallest index). It agrees
@@ -45,7 +45,7 @@ import jax.numpy as jnp
 import networkx as nx
 import numpy as np
 
-from ._scene import SceneBatch, pytree_dataclass
+from ..scene._scene import SceneBatch, pytree_dataclass
 
 __all__ = [
     "TIE_TOL_M",
@@ -261,7 +261,7 @@ def _bfs_hops(adj: jax.Array, src: jax.Array) -> jax.Array:
     return dist
 
 
-def _reloc_path_one(adjacency: jax.Array, node_xy: jax.Array, target: jax.Array):
+def reloc_path_one(adjacency: jax.Array, node_xy: jax.Array, target: jax.Array):
     """RelocPath of one scene in JAX (float32).
 
     Args:
@@ -319,7 +319,7 @@ def _relocpath_batched(xy, robot_xy, valid, target, adjacency):
     node_xy = jnp.concatenate([xy, robot_xy[:, None, :]], axis=1)
     node_ok = jnp.concatenate([valid, jnp.ones((b, 1), bool)], axis=1)
     adj = adjacency & node_ok[:, :, None] & node_ok[:, None, :]
-    seq, n_rel, reach = jax.vmap(_reloc_path_one)(adj, node_xy, target)
+    seq, n_rel, reach = jax.vmap(reloc_path_one)(adj, node_xy, target)
     return RelocPathResult(sequence=seq, n_relocated=n_rel, reachable=reach)
 
 

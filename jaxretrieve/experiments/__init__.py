@@ -1,0 +1,30 @@
+"""Experiments (DESIGN.md "datasets, benchmarks, reproduction report"): the paper's Tables I-II
+at task level (`run_task_level_experiment`, core) and with motion planning
+(`run_tamp_experiment`, `format_tamp_table`: need the 'motion' extra, imported on first use)."""
+
+from ._task_level import EXPERIMENT_FORMAT as EXPERIMENT_FORMAT
+from ._task_level import PAPER_TABLE as PAPER_TABLE
+from ._task_level import PAPER_TIMES as PAPER_TIMES
+from ._task_level import format_table as format_table
+from ._task_level import run_task_level_experiment as run_task_level_experiment
+
+_TAMP_NAMES = ("TIMING_FIELDS", "format_tamp_table", "run_tamp_experiment")
+
+__all__ = [
+    "EXPERIMENT_FORMAT",
+    "PAPER_TABLE",
+    "PAPER_TIMES",
+    "TIMING_FIELDS",
+    "format_table",
+    "format_tamp_table",
+    "run_task_level_experiment",
+    "run_tamp_experiment",
+]
+
+
+def __getattr__(name: str):
+    if name in _TAMP_NAMES:  # the motion layer (mujoco, ompl, mink) only when asked for
+        from . import _tamp
+
+        return getattr(_tamp, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

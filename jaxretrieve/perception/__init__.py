@@ -1,0 +1,23 @@
+"""Perception (DESIGN.md "Perception and Cases"): visibility, Cases I-III, occluded volume."""
+
+from ._perception import CASES as CASES
+from ._perception import PerceptionSettings as PerceptionSettings
+from ._perception import authors_volume_score as authors_volume_score
+from ._perception import initial_known as initial_known
+from ._perception import occluded_volume as occluded_volume
+from ._perception import resense as resense
+from ._perception import revealed_volume as revealed_volume
+from ._perception import seen as seen
+from ._perception import visibility as visibility
+
+__all__ = [
+    "CASES",
+    "PerceptionSettings",
+    "authors_volume_score",
+    "initial_known",
+    "occluded_volume",
+    "resense",
+    "revealed_volume",
+    "seen",
+    "visibility",
+]

@@ -1,0 +1,154 @@
+"""One-scene planning kernels (JAX), shared by the per-scene planners (`_planners.py`, jitted one
+call at a time) and the batched planner (`_batched.py`, vmapped state machines): the T-graph of
+the planner's model, RelocPath with cut robot edges, the Distance baseline's corridor, the VFH+
+baseline's blockers and its depth-first removal order. Both planners give identical plans
+because they call these same functions.
+"""
+
+from __future__ import annotations
+
+import math
+
+import jax
+import jax.numpy as jnp
+
+from ..geometry._cone import STEP_RAD, blocked_half_width, blocks, grown_radii
+from ..geometry._tgraph import TGraphSettings, radius_stats, tgraph_one, wall_disks
+from ._relocpath import reloc_path_one
+
+__all__ = [
+    "corridor_one",
+    "graph_one",
+    "path_one",
+    "vfh_blockers_one",
+    "vfh_half_width",
+    "vfh_order_one",
+    "vfh_static_half_width",
+]
+
+
+def graph_one(shelf, robot, xy, radius, mask, tg: TGraphSettings):
+    """T-graph (M+1, M+1) of the objects in `mask` (the planner's model)."""
+    return tgraph_one(shelf, robot, xy, radius, mask, tg)
+
+
+def path_one(adj, robot, xy, target, cut):
+    """RelocPath on `adj` with the robot edges of `cut` (M,) removed: (seq (M,), n, reachable)."""
+    m = xy.shape[0]
+    keep = jnp.concatenate([~cut, jnp.ones((1,), bool)])
+    adj = adj.at[m, :].set(adj[m, :] & keep).at[:, m].set(adj[:, m] & keep)
+    nodes = jnp.concatenate([xy, robot[None, :]], axis=0)
+    return reloc_path_one(adj, nodes, target)
+
+
+def corridor_one(robot, xy, radius, mask, target, width):
+    """Distance baseline: (M,) removal order keys; inf = not in the corridor.
+
+    Obstacles (in `mask`, not the target) whose centre lies closer than width/2 + r_k to the
+    segment robot -> target, ordered by distance from the robot point (then slot index).
+    """
+    a, b = robot, xy[target]
+    ab = b - a
+    ac = xy - a
+    u = jnp.clip((ac @ ab) / jnp.maximum(ab @ ab, 1e-30), 0.0, 1.0)
+    d = jnp.linalg.norm(ac - u[:, None] * ab[None, :], axis=1)
+    m = xy.shape[0]
+    inside = mask & (jnp.arange(m) != target) & (d < width / 2 + radius)
+    return jnp.where(inside, jnp.linalg.norm(ac, axis=1), jnp.inf)
+
+
+def vfh_blockers_one(shelf, robot, xy, radius, mask, range_rad, tg: TGraphSettings, n_half: int):
+    """VFH+ baseline: (M, M) bool, row o = blockers of object o (all False: o is accessible).
+
+    From each object o, candidate directions o -> robot rotated by i * step for |i| <= n_half
+    with |i * step| <= range/2 (step: the T-graph cone's, 60/59 deg). Obstacles as in the `vfh`
+    T-graph rule (known objects except o, wall disks, grown by r_r + r_s + r_k + r_max, only those
+    within |p_R - p_o| + r_r + r_s of p_o). A direction blocked by a wall disk is unusable. If a
+    usable direction is blocked by no object, o is accessible; otherwise its blockers are the
+    objects blocking the usable direction with the fewest blockers (ties: smallest |i|, then
+    negative i first). If no direction is usable, o has no removable blockers (and no way out).
+    """
+    m = xy.shape[0]
+    r_r, r_s = tg.robot_size, tg.safety_margin
+    r_max, r_bar = radius_stats(radius, mask)
+    wall_xy, wall_r, wall_ok = wall_disks(shelf, r_bar, tg.side_points, tg.back_points)
+    obs_xy = jnp.concatenate([xy, wall_xy], axis=0)  # (K, 2)
+    obs_ok = jnp.concatenate([mask, wall_ok])
+    is_wall = jnp.concatenate([jnp.zeros((m,), bool), jnp.ones(wall_ok.shape, bool)])
+    rho = grown_radii(jnp, radius, wall_r, r_r, r_s, r_max)
+    v = obs_xy[None, :, :] - xy[:, None, :]  # (O, K, 2) from object o to obstacle k
+    d = jnp.linalg.norm(v, axis=-1)
+    to_robot = robot[None, :] - xy  # (O, 2)
+    heading = jnp.arctan2(to_robot[:, 1], to_robot[:, 0])
+    d_max = jnp.linalg.norm(to_robot, axis=-1) + r_r + r_s
+    beta = jnp.arctan2(v[..., 1], v[..., 0]) - heading[:, None]
+    beta = jnp.where(beta > jnp.pi, beta - 2 * jnp.pi, beta)
+    beta = jnp.where(beta < -jnp.pi, beta + 2 * jnp.pi, beta)
+    lam = blocked_half_width(jnp, rho[None, :], d)
+    not_self = jnp.arange(obs_xy.shape[0])[None, :] != jnp.arange(m)[:, None]
+    considered = obs_ok[None, :] & not_self & (d <= d_max[:, None])  # (O, K)
+    offsets = jnp.arange(-n_half, n_half + 1)
+    phi = offsets * STEP_RAD  # (J,)
+    in_range = jnp.abs(phi) <= range_rad / 2 + 1e-9
+    blocked = considered[:, None, :] & blocks(
+        jnp, phi[None, :, None], beta[:, None, :], lam[:, None, :]
+    )  # (O, J, K)
+    wall_blocked = jnp.any(blocked & is_wall[None, None, :], axis=2)
+    n_obj = jnp.sum(blocked & ~is_wall[None, None, :], axis=2)
+    usable = in_range[None, :] & ~wall_blocked  # (O, J)
+    big = jnp.int32(10 * (2 * n_half + 1) * (m + 1))
+    # Rank: blocker count, then |i|, then i (negative first).
+    rank = jnp.where(usable, n_obj * (4 * n_half + 4) + 2 * jnp.abs(offsets) + (offsets > 0), big)
+    best = jnp.argmin(rank, axis=1)  # (O,)
+    any_usable = jnp.any(usable, axis=1)
+    chosen = jnp.take_along_axis(blocked, best[:, None, None], axis=1)[:, 0, :m]  # (O, M)
+    return chosen & any_usable[:, None] & mask[None, :] & mask[:, None]
+
+
+def vfh_order_one(blockers, robot, xy, target):
+    """VFH+ removal order, depth first: (seq (M+1,) int32, -1 pads; length).
+
+    Each blocker's own blockers first (nearest to the robot point first, then lower slot),
+    then the blocker; the target last. Objects already on the list are not revisited.
+    """
+    m = xy.shape[0]
+    key = jnp.linalg.norm(xy - robot[None, :], axis=1)
+    visited0 = jnp.zeros((m,), bool).at[target].set(True)
+    stack0 = jnp.full((m + 1,), -1, jnp.int32).at[0].set(target)
+    order0 = jnp.full((m + 1,), -1, jnp.int32)
+
+    def cond(c):
+        return c[2] > 0
+
+    def body(c):
+        visited, stack, sp, order, n = c
+        top = stack[sp - 1]
+        cand = blockers[top] & ~visited
+        # Next child: smallest (distance, index) among unvisited blockers.
+        child = jnp.argmin(jnp.where(cand, key, jnp.inf)).astype(jnp.int32)
+        has = jnp.any(cand)
+        push = (visited.at[child].set(True), stack.at[sp].set(child), sp + 1, order, n)
+        pop = (visited, stack.at[sp - 1].set(-1), sp - 1, order.at[n].set(top), n + 1)
+        return jax.tree_util.tree_map(lambda a, b: jnp.where(has, a, b), push, pop)
+
+    _, _, _, order, n = jax.lax.while_loop(
+        cond, body, (visited0, stack0, jnp.int32(1), order0, jnp.int32(0))
+    )
+    return order, n
+
+
+def vfh_half_width(range_deg: float) -> int:
+    """Candidate directions each side of the centre for an angle range (step 60/59 deg)."""
+    return int(math.floor(math.radians(range_deg) / 2 / STEP_RAD + 1e-9))
+
+
+def vfh_static_half_width(range_deg: float, initial_deg: float) -> int:
+    """Static candidate count of the per-scene VFH+ kernel for a (widened) range: the half
+    width of the smallest of (initial range, 180, 360 deg) that holds it, so that widening
+    the range recompiles at most twice (warmed up by `warm_up_vfh`). A larger static count
+    gives the same blockers: candidates beyond the range are masked and the rank order
+    (blocker count, |i|, sign) does not depend on it."""
+    for bucket in (initial_deg, 180.0, 360.0):
+        if range_deg <= bucket:
+            return vfh_half_width(bucket)
+    return vfh_half_width(range_deg)

@@ -1,0 +1,127 @@
+"""Settings of the planners (DESIGN.md "Planners"): the one home of the planner, case and
+replanning names, of `PlannerSettings` (which nests `TGraphSettings` and `PerceptionSettings`),
+and of which (planner, case) runs exist.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Iterable
+
+from ..geometry._tgraph import TGraphSettings
+from ..perception._perception import CASES, PerceptionSettings
+
+__all__ = [
+    "CASES",
+    "PLANNERS",
+    "REPLAN_MODES",
+    "VOLUME_METRICS",
+    "PlannerSettings",
+    "planner_runs",
+    "supports_case",
+]
+
+PLANNERS = ("proposed", "distance", "vfh")
+"""RelocPlanner (Alg. 4 with BasePlanner, Alg. 3) and the two baselines."""
+REPLAN_MODES = ("always", "on_change")
+VOLUME_METRICS = ("voxel", "authors")
+
+
+def supports_case(planner: str, case: str) -> bool:
+    """Whether `planner` can run perception `case`: the baselines need the target's pose, so
+    they run Cases I and II only (the paper compares them there, Sec. V-A)."""
+    return planner == "proposed" or case != "III"
+
+
+def planner_runs(planners: Iterable[str], cases: Iterable[str]) -> list[tuple[str, str]]:
+    """The (planner, case) runs that exist among `planners` x `cases`, planner-major."""
+    cases = list(cases)
+    return [(p, c) for p in planners for c in cases if supports_case(p, c)]
+
+
+@dataclasses.dataclass(frozen=True)
+class PlannerSettings:
+    """Settings of a planning run (hashable: static under jit).
+
+    Attributes:
+        planner: "proposed" (RelocPlanner, Alg. 4 + BasePlanner, Alg. 3), "distance" or "vfh".
+        case: "I" (all known), "II" (20% hidden), "III" (only seen objects known).
+        replan: "always" (Alg. 3 as written: rebuild after every removal) or "on_change" (follow
+            the current path; rebuild after a motion failure or a newly revealed object).
+        tgraph: T-graph settings (edge rule, r_r, r_s: `TGraphSettings`); the static wall-disk
+            bounds are resolved per run (`resolve_tgraph_settings`). Read also as
+            `edge_rule`, `robot_size`, `safety_margin`.
+        volume_metric: Case III search score, "voxel" (revealed occluded volume) or "authors"
+            (the authors' closed form).
+        perception: visibility / voxel settings.
+        time_limit_s: per-instance limit of task and motion planning together.
+        corridor_width_m, corridor_step_m: Distance baseline corridor (6 cm, +2 cm per failure).
+        vfh_range_deg, vfh_range_step_deg: VFH+ angle range (90 deg, +10 deg per failure).
+    """
+
+    planner: str = "proposed"
+    case: str = "I"
+    replan: str = "always"
+    tgraph: TGraphSettings = TGraphSettings()
+    volume_metric: str = "voxel"
+    perception: PerceptionSettings = PerceptionSettings()
+    time_limit_s: float = 60.0
+    corridor_width_m: float = 0.06
+    corridor_step_m: float = 0.02
+    vfh_range_deg: float = 90.0
+    vfh_range_step_deg: float = 10.0
+
+    def __post_init__(self):
+        for name, allowed in (
+            ("planner", PLANNERS),
+            ("case", CASES),
+            ("replan", REPLAN_MODES),
+            ("volume_metric", VOLUME_METRICS),
+        ):
+            if getattr(self, name) not in allowed:
+                raise ValueError(f"{name}: expected one of {allowed}, got {getattr(self, name)!r}")
+        if not supports_case(self.planner, self.case):
+            raise ValueError(
+                f"planner {self.planner!r} needs the target's pose: it cannot run Case III "
+                "(the paper compares the baselines in Cases I and II only)"
+            )
+        for name, kind in (("tgraph", TGraphSettings), ("perception", PerceptionSettings)):
+            if not isinstance(getattr(self, name), kind):
+                raise ValueError(f"{name}: expected a {kind.__name__}")
+        for name in (
+            "time_limit_s",
+            "corridor_width_m",
+            "corridor_step_m",
+            "vfh_range_deg",
+            "vfh_range_step_deg",
+        ):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                raise ValueError(f"{name}: expected a finite number > 0, got {v!r}")
+
+    @property
+    def edge_rule(self) -> str:
+        """`tgraph.edge_rule`."""
+        return self.tgraph.edge_rule
+
+    @property
+    def robot_size(self) -> float:
+        """`tgraph.robot_size` (r_r, metres)."""
+        return self.tgraph.robot_size
+
+    @property
+    def safety_margin(self) -> float:
+        """`tgraph.safety_margin` (r_s, metres)."""
+        return self.tgraph.safety_margin
+
+    def to_json(self) -> dict:
+        """The settings as JSON values, the T-graph's (edge_rule, robot_size, safety_margin)
+        flattened where they stood in format 1 of the settings (manifests, experiment files)."""
+        out = {}
+        for k, v in dataclasses.asdict(self).items():
+            if k == "tgraph":
+                out.update({n: v[n] for n in ("edge_rule", "robot_size", "safety_margin")})
+            else:
+                out[k] = v
+        return out

@@ -1,0 +1,153 @@
+"""The package's layering: optional extras fail in one line, the settings tree, CLI plugins."""
+
+import ast
+import subprocess
+import sys
+import types
+from pathlib import Path
+
+import pytest
+
+import jaxretrieve as jr
+from jaxretrieve import cli
+
+PACKAGE = Path(jr.__file__).parent
+
+
+def test_missing_motion_extra_is_one_line():
+    """Without mujoco, `import jaxretrieve` and a T-graph work; `import jaxretrieve.motion`
+    fails with one line naming the extra to install."""
+    code = (
+        "import sys; sys.modules['mujoco'] = None\n"
+        "import jaxretrieve as jr\n"
+        "jr.tgraph(jr.sample_scenes(0, 4, 12)).block_until_ready()\n"
+        "try:\n"
+        "    import jaxretrieve.motion\n"
+        "except ImportError as exc:\n"
+        "    print(str(exc))\n"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=True
+    ).stdout.strip()
+    assert out == (
+        "jaxretrieve.motion needs the 'motion' extra: pip install 'jaxretrieve[motion]' "
+        "(no module named 'mujoco')"
+    )
+
+
+def _imports(path: Path) -> set[str]:
+    """Absolute names of the jaxretrieve modules `path` imports (relative imports resolved)."""
+    rel = path.relative_to(PACKAGE.parent).with_suffix("")
+    pkg = list(rel.parts[:-1]) if rel.name != "__init__" else list(rel.parts[:-1])
+    out = set()
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.ImportFrom):
+            if node.level:
+                base = pkg[: len(pkg) - node.level + 1]
+                mod = ".".join(base + ([node.module] if node.module else []))
+            else:
+                mod = node.module or ""
+            out.add(mod)
+        elif isinstance(node, ast.Import):
+            out.update(a.name for a in node.names)
+    return {m for m in out if m.startswith("jaxretrieve")}
+
+
+LAYERS = ["scene", "geometry", "perception", "planning", "motion", "experiments", "datasets"]
+
+
+def test_layers_import_only_layers_below():
+    """Each layer folder imports only itself and the layers below it (and `_util`,
+    `_version`); no production module imports the float64 `reference`."""
+    for i, layer in enumerate(LAYERS):
+        allowed = {f"jaxretrieve.{x}" for x in LAYERS[: i + 1]} | {
+            "jaxretrieve._util",
+            "jaxretrieve._version",
+        }
+        for path in (PACKAGE / layer).glob("*.py"):
+            for mod in _imports(path):
+                top = ".".join(mod.split(".")[:2])
+                assert top in allowed, f"{path.relative_to(PACKAGE)} imports {mod}"
+    for path in PACKAGE.rglob("*.py"):
+        if path.name != "reference.py":
+            assert "jaxretrieve.reference" not in _imports(path), path
+
+
+def test_settings_tree():
+    """`TGraphSettings` is the one home of the T-graph defaults; `PlannerSettings` nests it."""
+    s = jr.PlannerSettings(planner="proposed", case="II", replan="on_change")
+    assert s.tgraph == jr.TGraphSettings()
+    assert (s.edge_rule, s.robot_size, s.safety_margin) == (
+        jr.TGraphSettings.edge_rule,
+        jr.TGraphSettings.robot_size,
+        jr.TGraphSettings.safety_margin,
+    )
+    with pytest.raises(ValueError, match="tgraph"):
+        jr.PlannerSettings(tgraph="vfh")
+    assert jr.planner_runs(jr.PLANNERS, jr.CASES) == [
+        ("proposed", "I"),
+        ("proposed", "II"),
+        ("proposed", "III"),
+        ("distance", "I"),
+        ("distance", "II"),
+        ("vfh", "I"),
+        ("vfh", "II"),
+    ]
+    text = "".join(p.read_text() for p in PACKAGE.rglob("*.py") if p.parent.name != "motion")
+    assert text.count("0.035") == 1
+
+
+class _EntryPoint:
+    def __init__(self, name, value, fn):
+        self.name, self.value, self._fn = name, value, fn
+
+    def load(self):
+        if isinstance(self._fn, Exception):
+            raise self._fn
+        return self._fn
+
+
+def _fake_entry_points(monkeypatch, eps):
+    import importlib.metadata as md
+
+    def entry_points(**kw):
+        return eps if kw.get("group") == cli.PLUGIN_GROUP else md.EntryPoints(())
+
+    monkeypatch.setattr(md, "entry_points", entry_points)
+
+
+def test_cli_plugin_commands(monkeypatch, capsys):
+    """A plugin's subcommand runs through `main`, errors in one line (exit 2); a plugin that
+    fails to load leaves the core CLI working and fails in one line when its command is used."""
+
+    def add_commands(sub):
+        p = sub.add_parser("hello", help="a plugin command")
+        p.add_argument("--n", type=int, default=1)
+
+        def run(args):
+            if args.n < 0:
+                raise ValueError("n: expected >= 0\nsecond line")
+            print("hello " * args.n)
+            return 0
+
+        p.set_defaults(run=run)
+
+    broken = _EntryPoint("sim", "sim.cli:add_commands", ImportError("No module named 'mujoco'"))
+    _fake_entry_points(monkeypatch, [_EntryPoint("hello", "x:add", add_commands), broken])
+    assert cli.main(["hello", "--n", "2"]) == 0
+    assert "hello hello" in capsys.readouterr().out
+    assert cli.main(["hello", "--n", "-1"]) == 2
+    err = capsys.readouterr().err
+    assert err.strip() == "jaxretrieve: error: n: expected >= 0"
+    assert cli.main(["sim", "run"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "sim" in err[0] and "failed to load" in err[0], err
+    # The core commands still parse (a bad option is still one line).
+    assert cli.main(["sample", "--count", "0", "--out", "x.jsonl"]) == 2
+    assert len(capsys.readouterr().err.strip().splitlines()) == 1
+
+
+def test_version_needs_no_upward_import():
+    mod = types.ModuleType("v")
+    exec((PACKAGE / "_version.py").read_text(), mod.__dict__)
+    assert mod.__version__ == jr.__version__
