@@ -151,3 +151,28 @@ def test_version_needs_no_upward_import():
     mod = types.ModuleType("v")
     exec((PACKAGE / "_version.py").read_text(), mod.__dict__)
     assert mod.__version__ == jr.__version__
+
+
+def test_generate_takes_a_spec(tmp_path):
+    """`generate` takes a frozen `GenerateSpec` (keywords replace its fields); bad specs and
+    unknown keywords are refused before the folder is touched."""
+    import dataclasses
+
+    spec = jr.dataset.GenerateSpec(n_objects=(12,), count=8, cases=("I",), shard_size=8)
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        spec.count = 9
+    with pytest.raises(ValueError, match="spec"):
+        jr.dataset.generate(tmp_path / "a", spec="n12")
+    with pytest.raises(TypeError, match="bogus"):
+        jr.dataset.generate(tmp_path / "b", spec, bogus=1)
+    with pytest.raises(ValueError, match="count"):
+        jr.dataset.generate(tmp_path / "c", spec, count=0)
+    assert not any(tmp_path.iterdir())
+    one = jr.dataset.generate(tmp_path / "d", spec, progress=False)
+    two = jr.generate_dataset(
+        tmp_path / "e", n_objects=(12,), count=8, cases=("I",), shard_size=8, progress=False
+    )
+    assert one.instances == two.instances == 8
+    a = (tmp_path / "d" / "data").iterdir()
+    for f in a:
+        assert f.read_bytes() == (tmp_path / "e" / "data" / f.name).read_bytes()

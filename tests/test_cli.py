@@ -218,10 +218,12 @@ def test_plan_bad_options(tmp_path, capsys, args):
 @pytest.mark.parametrize(
     "argv, needle",
     [
-        (["sample", "--count", "0", "--out", "{tmp}/s.jsonl"], "--count"),
+        pytest.param(
+            ["sample", "--count", "0", "--out", "{tmp}/s.jsonl"], "--count", marks=pytest.mark.slow
+        ),
         # Goes past argument parsing: imports the package (and jax) before failing.
         (["sample", "--count", "2", "--out", "{tmp}/missing/s.jsonl"], "does not exist"),
-        (["plan", "{tmp}/nope.jsonl"], "nope.jsonl"),
+        pytest.param(["plan", "{tmp}/nope.jsonl"], "nope.jsonl", marks=pytest.mark.slow),
     ],
 )
 def test_subprocess_errors_are_one_line(tmp_path, argv, needle):

@@ -223,10 +223,14 @@ def test_card_has_one_config_per_n(tmp_path):
     assert ds.dataset_card(params) == card  # deterministic
 
 
-def test_rows_independent_of_workers_and_shard_size(ref, local150, tmp_path):
+@pytest.mark.slow
+def test_rows_independent_of_workers(local150, tmp_path):
     two = tmp_path / "two"
     ds.generate(two, cases=("I",), shard_size=150, workers=2, **KW)  # two spawned processes
     assert_same_bytes(two, local150)
+
+
+def test_rows_independent_of_shard_size(ref, local150):
     cols = ds.schema([("proposed", "I")]).names
     a = ds.load_table(local150)
     b = ds.load_table(ref).select(cols)
@@ -235,6 +239,7 @@ def test_rows_independent_of_workers_and_shard_size(ref, local150, tmp_path):
         assert a.column(name).to_pylist() == b.column(name).to_pylist(), name
 
 
+@pytest.mark.slow
 def test_ray_matches_local_bit_for_bit(local150, tmp_path):
     pytest.importorskip("ray")
     out = tmp_path / "ray"
@@ -482,6 +487,7 @@ print(json.dumps(out))
 """
 
 
+@pytest.mark.slow
 def test_four_fake_devices_give_the_same_files(local150, tmp_path):
     env = dict(
         os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=4", JAX_PLATFORMS="cpu"
@@ -527,16 +533,28 @@ def test_public_names():
     assert ds.shard_name(20, 3) == "n20-shard00003.parquet"
 
 
-def test_motion_ompl_rows_trajectories_and_workers(tmp_path):
-    """--motion ompl: run columns from plan_with_motion (same motion seed as the experiment),
-    one trajectory per pick, and byte-identical shards for 1 and 2 worker processes."""
-    pytest.importorskip("ompl")
-    from jaxretrieve.motion._tamp import instance_seed, plan_with_motion
+MOTION_KW = dict(n_objects=[12], count=3, cases=["I"], planners=["proposed"], shard_size=2)
 
-    kw = dict(n_objects=[12], count=3, cases=["I"], planners=["proposed"], shard_size=2)
-    one = ds.generate(tmp_path / "w1", motion="ompl", progress=False, **kw)
-    two = ds.generate(tmp_path / "w2", motion="ompl", progress=False, workers=2, **kw)
+
+@pytest.mark.slow
+def test_motion_ompl_shards_independent_of_workers(tmp_path):
+    """--motion ompl: byte-identical shards for 1 and 2 worker processes."""
+    pytest.importorskip("ompl")
+    one = ds.generate(tmp_path / "w1", motion="ompl", progress=False, **MOTION_KW)
+    two = ds.generate(tmp_path / "w2", motion="ompl", progress=False, workers=2, **MOTION_KW)
     assert one.shards_written == two.shards_written == 2
+    for f in sorted((tmp_path / "w1" / "data").iterdir()):
+        assert f.read_bytes() == (tmp_path / "w2" / "data" / f.name).read_bytes(), f.name
+
+
+def test_motion_ompl_rows_trajectories(tmp_path):
+    """--motion ompl: run columns from plan_with_motion (same motion seed as the experiment),
+    one trajectory per pick."""
+    pytest.importorskip("ompl")
+    from jaxretrieve.motion import instance_seed, plan_with_motion
+
+    one = ds.generate(tmp_path / "w1", motion="ompl", progress=False, **MOTION_KW)
+    assert one.shards_written == 2
     table = ds.load_table(tmp_path / "w1")
     rows = table.to_pylist()
     for k, row in enumerate(rows):
@@ -556,6 +574,4 @@ def test_motion_ompl_rows_trajectories_and_workers(tmp_path):
                 path = np.asarray(sg["path"], np.float32).reshape(-1, 6)
                 assert np.array_equal(path, np.asarray(ref.path, np.float32))
     assert any(r["proposed_I_success"] for r in rows)
-    for f in sorted((tmp_path / "w1" / "data").iterdir()):
-        assert f.read_bytes() == (tmp_path / "w2" / "data" / f.name).read_bytes(), f.name
     assert "with motion planning" in (tmp_path / "w1" / "README.md").read_text()

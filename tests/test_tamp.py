@@ -10,13 +10,17 @@ import pytest
 import jaxretrieve as jr
 
 pytest.importorskip("ompl")
-from jaxretrieve.motion import OmplMotionOracle  # noqa: E402
 from jaxretrieve.experiments import (  # noqa: E402
     TIMING_FIELDS,
     format_tamp_table,
     run_tamp_experiment,
 )
-from jaxretrieve.motion import instance_seed, plan_with_motion, trajectory_digest  # noqa: E402
+from jaxretrieve.motion import (  # noqa: E402
+    OmplMotionOracle,  # noqa: E402
+    instance_seed,
+    plan_with_motion,
+    trajectory_digest,
+)
 
 # Scenes of (seed 0, N = 12): 5 has a failed pick, 13 two RRTConnect segments.
 REPRO_SCENES = ((0, 12, 5), (0, 12, 13))
@@ -136,6 +140,16 @@ def _plan(seed, n, k):
     return plan_with_motion(scene, jr.PlannerSettings(), seed=instance_seed(seed, n, k))
 
 
+def test_same_instance_twice_gives_identical_plans_and_trajectories():
+    first = [_plan(*key) for key in REPRO_SCENES[:1]]
+    second = [_plan(*key) for key in REPRO_SCENES[:1]]
+    assert any(e.kind == "failed" for r, _ in first for e in r.events), "exercise a failure"
+    for (r1, t1), (r2, t2) in zip(first, second, strict=True):
+        assert r1.executed == r2.executed and r1.events == r2.events
+        assert trajectory_digest(t1) == trajectory_digest(t2)
+
+
+@pytest.mark.slow
 def test_same_instance_twice_and_in_a_fresh_process_gives_identical_plans_and_trajectories():
     first = [_plan(*key) for key in REPRO_SCENES]
     second = [_plan(*key) for key in REPRO_SCENES]
@@ -169,6 +183,7 @@ def _without_timings(rows):
     return [{**strip(r), "runs": [strip(x) for x in r["runs"]]} for r in rows]
 
 
+@pytest.mark.slow
 def test_experiment_rows_do_not_depend_on_the_worker_count():
     kw = dict(n_objects=(12,), instances=3, seed=0, cases=("I",), planners=("proposed", "vfh"))
     one = run_tamp_experiment(workers=1, **kw)
