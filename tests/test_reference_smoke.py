@@ -9,8 +9,8 @@ import math
 import numpy as np
 import pytest
 
-from jaxretrieve.scene._scene import Scene, sample_scenes
 from jaxretrieve.reference import tgraph_numpy, tgraph_python
+from jaxretrieve.scene._scene import Scene, sample_scenes
 
 RULES = ("vfh", "swept")
 MARGIN_SKIP = 1e-9  # decisions closer than this to their threshold may differ by rounding
