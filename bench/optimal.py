@@ -17,7 +17,6 @@ import time
 import numpy as np
 
 import jaxretrieve as jr
-from jaxretrieve._optimal import min_relocations
 
 from ._common import machine_info, write_jsonl
 
@@ -44,8 +43,8 @@ def main(argv=None) -> int:
     for n in args.n_objects:
         if args.oracle_scenes > 0:
             sc = jr.sample_scenes(args.seed, args.oracle_scenes, n)
-            _, t_first = _timed(lambda: min_relocations(sc, args.max_removals))
-            res, t = _timed(lambda: min_relocations(sc, args.max_removals))
+            _, t_first = _timed(lambda: jr.min_relocations(sc, args.max_removals))
+            res, t = _timed(lambda: jr.min_relocations(sc, args.max_removals))
             ok = res.min_removals >= 0
             row = {
                 "bench": "optimal",

@@ -11,8 +11,12 @@ import numpy as np
 import pytest
 
 import jaxretrieve as jr
-from jaxretrieve._optimal import PlanarOracle, PlanarSettings, min_relocations, planar_reachable
-from jaxretrieve._optimal_ref import min_relocations64, reachable_grid64, reachable_winding64
+from jaxretrieve import PlanarOracle, PlanarSettings, min_relocations, planar_reachable
+from jaxretrieve.geometry._planar_reference import (
+    min_relocations64,
+    reachable_grid64,
+    reachable_winding64,
+)
 
 R = 0.025
 ROW = [0.05 + 0.1 * i for i in range(9)]  # grown disks overlap each other and both side walls

@@ -28,10 +28,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ..geometry._tgraph import TGraphSettings
+from ..scene._scene import SceneBatch, pytree_dataclass
 from ._batched import _run_slots, default_slots
-from ._planners import PlannerSettings, graph_one, path_one
-from ._scene import SceneBatch, pytree_dataclass
-from ._tgraph import TGraphSettings
+from ._kernels import graph_one, path_one
+from ._settings import PlannerSettings
 
 __all__ = ["FAILED", "DEFAULT_WIDTH", "rollout_scores_one", "rollout_batch"]
 

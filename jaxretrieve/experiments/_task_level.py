@@ -13,9 +13,9 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from ._batched import plan_batch
-from ._planners import PlannerSettings
-from ._scene import sample_scenes
+from ..planning._batched import plan_batch
+from ..planning._planners import PlannerSettings
+from ..scene._scene import sample_scenes
 
 __all__ = [
     "EXPERIMENT_FORMAT",
@@ -110,8 +110,9 @@ def run_task_level_experiment(
                     n_exec, success = [], []
                     t0 = time.perf_counter()
                     if oracle == "planar":
-                        from ._optimal import PlanarOracle, PlanarSettings
-                        from ._planners import plan_scene
+                        from ..geometry._planar import PlanarSettings
+                        from ..planning._optimal import PlanarOracle
+                        from ..planning._planners import plan_scene
 
                         ps = PlanarSettings(s.robot_size, s.safety_margin)
                         runs = [

@@ -7,10 +7,11 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from ._batched import plan_batch
-from ._optimal import PlanarSettings, min_relocations
-from ._planners import PlannerSettings
-from ._scene import sample_scenes
+from ..geometry._planar import PlanarSettings
+from ..planning._batched import plan_batch
+from ..planning._optimal import min_relocations
+from ..planning._settings import PlannerSettings
+from ..scene._scene import sample_scenes
 
 __all__ = ["GAPS_FORMAT", "optimality_gaps"]
 

@@ -17,7 +17,10 @@ from collections import deque
 
 import numpy as np
 
-from ._scene import Scene
+from ..scene._scene import Scene
+from ._tgraph import TGraphSettings
+
+_R_R, _R_S = TGraphSettings.robot_size, TGraphSettings.safety_margin
 
 
 def _geometry(scene: Scene, present: np.ndarray, o: int, r_r: float, r_s: float):
@@ -139,7 +142,7 @@ def _winding_ok64(scene: Scene, present, r_g: float, gap: float, q) -> bool:
 
 
 def reachable_winding64(
-    scene: Scene, present, o: int, r_r: float = 0.035, r_s: float = 0.002, rho=None
+    scene: Scene, present, o: int, r_r: float = _R_R, r_s: float = _R_S, rho=None
 ) -> bool:
     """Float64 reachability of object o (exact arcs, the winding rule), as `_optimal.py`;
     rho: the goal circle's radius (default r_r)."""
@@ -154,8 +157,8 @@ def reachable_grid64(
     o: int,
     h: float,
     sure: bool,
-    r_r: float = 0.035,
-    r_s: float = 0.002,
+    r_r: float = _R_R,
+    r_s: float = _R_S,
     rho=None,
 ) -> bool:
     """Grid flood fill from below the opening (the present objects but o are obstacles); o is
@@ -199,7 +202,7 @@ def reachable_grid64(
 
 
 def min_relocations64(
-    scene: Scene, max_removals: int, r_r: float = 0.035, r_s: float = 0.002
+    scene: Scene, max_removals: int, r_r: float = _R_R, r_s: float = _R_S
 ) -> tuple[int, list[int]]:
     """Brute force over removal orders (float64 winding test): (min obstacles, an order), or
     (-1, []) above the limit. Breadth first over the sets removable in some order."""
