@@ -34,6 +34,9 @@ def main(argv=None) -> int:
     p.add_argument("--rollout-scenes", type=int, default=1024)
     p.add_argument("--max-removals", type=int, default=3)
     p.add_argument("--width", type=int, default=8)
+    p.add_argument(
+        "--slots", type=int, default=None, help="lanes of plan_batch (default: the backend's)"
+    )
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", default=None)
     args = p.parse_args(argv)
@@ -66,7 +69,7 @@ def main(argv=None) -> int:
                 s = jr.PlannerSettings(planner=planner, rollout_width=args.width)
 
                 def go():
-                    r = jr.plan_batch(sc, s)
+                    r = jr.plan_batch(sc, s, slots=args.slots)
                     r.n_executed.block_until_ready()
                     return r
 
@@ -79,6 +82,7 @@ def main(argv=None) -> int:
                     "n_objects": n,
                     "batch": args.rollout_scenes,
                     "width": args.width if planner == "rollout" else None,
+                    "slots": args.slots,
                     "scenes_per_s": args.rollout_scenes / t,
                     "first_call_s": t_first,
                     "success": float(ok.mean()),

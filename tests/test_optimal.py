@@ -56,10 +56,10 @@ def test_tgraph_needs_more_or_has_no_path():
     cases = {c[0]: c[1] for c in _hand_built()}
     # `behind`: the T-graph (either rule) removes the object in front, the optimum removes none.
     for rule in ("swept", "vfh"):
-        r = jr.plan_scene(cases["behind"], jr.PlannerSettings(edge_rule=rule))
+        r = jr.plan_scene(cases["behind"], jr.PlannerSettings(tgraph=jr.TGraphSettings(rule)))
         assert r.success and r.n_relocated == 2, (rule, r.executed)
     # `at_wall`: the swept T-graph has no path at all, yet the target is reachable.
-    r = jr.plan_scene(cases["at_wall"], jr.PlannerSettings(edge_rule="swept"))
+    r = jr.plan_scene(cases["at_wall"], jr.PlannerSettings(tgraph=jr.TGraphSettings("swept")))
     assert not r.success and r.reason.startswith("no path")
     assert reachable_winding64(cases["at_wall"], np.ones(2, bool), 0)
 
@@ -171,7 +171,7 @@ def test_min_relocations_against_float64_and_swept_planner():
     for i, scene in enumerate(batch.to_scenes()):
         assert res.min_removals[i] == min_relocations64(scene, 3)[0], i
         assert res.cut_bound[i] <= res.min_removals[i] or res.min_removals[i] < 0
-    swept = jr.plan_batch(batch, jr.PlannerSettings(edge_rule="swept"))
+    swept = jr.plan_batch(batch, jr.PlannerSettings(tgraph=jr.TGraphSettings("swept")))
     k = np.asarray(swept.n_executed) - 1
     for i in np.flatnonzero(np.asarray(swept.success)):
         if k[i] <= 3:  # the oracle never exceeds the swept planner's count
