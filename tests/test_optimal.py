@@ -64,12 +64,14 @@ def test_tgraph_needs_more_or_has_no_path():
     assert reachable_winding64(cases["at_wall"], np.ones(2, bool), 0)
 
 
-@pytest.mark.parametrize("seed,n", [(1, 20)])
-def test_planar_reachable_matches_float64(seed, n):
-    batch = jr.sample_scenes(seed, 2, n)
-    present = np.ones((2, n), bool)
+@pytest.mark.parametrize(
+    "seed,n,count", [(1, 20, 1), pytest.param(2, 16, 6, marks=pytest.mark.slow)]
+)
+def test_planar_reachable_matches_float64(seed, n, count):
+    batch = jr.sample_scenes(seed, count, n)
+    present = np.ones((count, n), bool)
     present[:, ::5] = False  # some objects already removed
-    present[np.arange(2), np.asarray(batch.target)] = True
+    present[np.arange(count), np.asarray(batch.target)] = True
     got = np.asarray(planar_reachable(batch, present))
     for i, scene in enumerate(batch.to_scenes()):
         for o in np.flatnonzero(present[i]):
@@ -80,9 +82,9 @@ def test_planar_reachable_matches_float64(seed, n):
 
 def test_winding_bracketed_by_grid_flood_fill():
     """Surely-free grid reachability implies the exact answer, which implies possibly-free."""
-    scene = jr.sample_scenes(3, 1, 12).scene(0)
-    present = np.ones(12, bool)
-    for o in range(0, 12, 4):
+    scene = _hand_built()[2][1]
+    present = np.ones(scene.n_objects, bool)
+    for o in (0, 4, 13):
         exact = reachable_winding64(scene, present, o)
         assert not reachable_grid64(scene, present, o, 0.005, sure=True) or exact, o
         assert not exact or reachable_grid64(scene, present, o, 0.005, sure=False), o
@@ -94,6 +96,7 @@ def test_winding_bracketed_by_grid_flood_fill():
             assert reachable_grid64(sc, np.ones(sc.n_objects, bool), t, h, False) == exact, name
 
 
+@pytest.mark.slow
 def test_planar_oracle_and_fallback_never_fire_with_a_path():
     """fallback='motion' changes nothing while the T-graph has a path, and every fallback pick
     happens in a state whose T-graph has no path to the target."""
