@@ -386,7 +386,9 @@ def _cmd_experiment(args) -> None:
             progress=progress,
             oracle=args.oracle,
         )
-        what = "Task-level experiment (motion always feasible)"
+        what = "Task-level experiment (motion " + (
+            "always feasible)" if args.oracle != "planar" else "oracle: planar reachability)"
+        )
     print(
         f"{what}, seed {args.seed}, {args.instances} instances per cell, "
         f"{time.perf_counter() - t0:.1f} s; #relocated: mean (sd) over successes, target included"
