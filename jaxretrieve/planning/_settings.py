@@ -44,6 +44,10 @@ def planner_runs(planners: Iterable[str], cases: Iterable[str]) -> list[tuple[st
     return [(p, c) for p in planners for c in cases if supports_case(p, c)]
 
 
+_NEW_FIELDS = {"fallback": "none", "rollout_width": 8}
+"""Fields added after format 1 of the settings, with their defaults (omitted by `to_json`)."""
+
+
 @dataclasses.dataclass(frozen=True)
 class PlannerSettings:
     """Settings of a planning run (hashable: static under jit).
@@ -135,6 +139,8 @@ class PlannerSettings:
         flattened where they stood in format 1 of the settings (manifests, experiment files)."""
         out = {}
         for k, v in dataclasses.asdict(self).items():
+            if k in _NEW_FIELDS and v == _NEW_FIELDS[k]:
+                continue  # beyond-the-paper fields at their defaults: format-1 files unchanged
             if k == "tgraph":
                 out.update({n: v[n] for n in ("edge_rule", "robot_size", "safety_margin")})
             else:
