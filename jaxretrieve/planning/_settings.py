@@ -44,8 +44,8 @@ def planner_runs(planners: Iterable[str], cases: Iterable[str]) -> list[tuple[st
     return [(p, c) for p in planners for c in cases if supports_case(p, c)]
 
 
-_NEW_FIELDS = {"fallback": "none", "rollout_width": 8}
-"""Fields added after format 1 of the settings, with their defaults (omitted by `to_json`)."""
+_NEW_FIELDS = ("fallback", "rollout_width")
+"""Fields added after format 1 of the settings: `to_json` omits them at their defaults."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -138,8 +138,9 @@ class PlannerSettings:
         """The settings as JSON values, the T-graph's (edge_rule, robot_size, safety_margin)
         flattened where they stood in format 1 of the settings (manifests, experiment files)."""
         out = {}
+        default = {f.name: f.default for f in dataclasses.fields(self)}
         for k, v in dataclasses.asdict(self).items():
-            if k in _NEW_FIELDS and v == _NEW_FIELDS[k]:
+            if k in _NEW_FIELDS and v == default[k]:
                 continue  # beyond-the-paper fields at their defaults: format-1 files unchanged
             if k == "tgraph":
                 out.update({n: v[n] for n in ("edge_rule", "robot_size", "safety_margin")})
