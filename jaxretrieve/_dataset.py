@@ -51,6 +51,7 @@ import json
 import math
 import os
 import re
+import socket
 import sys
 import tempfile
 import time
@@ -93,6 +94,8 @@ __all__ = [
     "COLUMNS",
     "DATA_DIR",
     "DATASET_FORMAT",
+    "FolderLockedError",
+    "LOCK_NAME",
     "MANIFEST_NAME",
     "PARQUET_OPTIONS",
     "GenerateSummary",
@@ -112,6 +115,9 @@ OLD_FORMATS = ("jaxretrieve.dataset/1",)
 MANIFEST_NAME = "manifest.json"
 CARD_NAME = "README.md"
 DATA_DIR = "data"
+LOCK_NAME = ".jaxretrieve.lock"
+"""Lock file of a run writing to DIR (hidden; it exists only while a run holds it, or after a
+run was killed: the next run then takes it over)."""
 """Sub-folder of DIR with the shards (and nothing else but hidden temporary files)."""
 DEFAULT_BATCH_SIZE = 8192
 """Scenes per `plan_batch` call (the last batch of a shard is filled up with later scenes)."""
@@ -930,6 +936,106 @@ class _Progress:
 
 
 # ----------------------------------------------------------------------------------------------
+# One writer per folder
+# ----------------------------------------------------------------------------------------------
+
+
+class FolderLockedError(ValueError):
+    """Another run is writing to the dataset folder (it holds the folder's lock)."""
+
+
+def _read_lock_info(path: Path) -> dict[str, Any] | None:
+    try:
+        info = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError, RecursionError):
+        return None
+    return info if isinstance(info, dict) else None
+
+
+def _describe_holder(info: dict[str, Any] | None) -> str:
+    if not info:
+        return "holder unknown"
+    return (
+        f"pid {info.get('pid')} on host {info.get('host')!r}, started {info.get('started')}"
+        f" ({' '.join(str(a) for a in info.get('argv', []))[:120]})"
+    )
+
+
+class _FolderLock:
+    """The writer lock of a dataset folder: an OS file lock (`filelock`, flock on Unix) on
+    DIR/.jaxretrieve.lock, taken without waiting; the file holds the holder's pid, host, start
+    time and command line while it is held and is removed on release.
+
+    The kernel releases a flock when its holder exits in any way (kill -9 included), so a lock
+    file left by a dead process is stale by construction: the next writer takes it over (the
+    previous holder is then recorded in `stale`). On a file system without flock, filelock falls
+    back to its soft (exclusive-create) lock.
+    """
+
+    def __init__(self):
+        self.folder: Path | None = None
+        self.created = False
+        self.fresh = False
+        self.stale: dict[str, Any] | None = None
+        self._lock = None
+
+    @property
+    def path(self) -> Path:
+        assert self.folder is not None
+        return self.folder / LOCK_NAME
+
+    def acquire(self, folder: Path, created: bool) -> None:
+        from filelock import FileLock, Timeout
+
+        self.folder, self.created = folder, created
+        path = self.path
+        previous = _read_lock_info(path)
+
+        def record(fd: int) -> None:
+            info = {
+                "pid": os.getpid(),
+                "host": socket.gethostname(),
+                "started": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+                "argv": list(sys.argv),
+            }
+            os.ftruncate(fd, 0)
+            os.lseek(fd, 0, os.SEEK_SET)
+            os.write(fd, (json.dumps(info) + "\n").encode())
+
+        lock = FileLock(path, timeout=0, thread_local=False, on_acquired=record)
+        try:
+            lock.acquire()
+        except Timeout:
+            self.folder = None
+            raise FolderLockedError(
+                f"{folder}: another run is writing this dataset folder "
+                f"({_describe_holder(_read_lock_info(path))}; lock {path}); wait for it to "
+                "finish or use another folder"
+            ) from None
+        self._lock = lock
+        self.fresh = not (folder / MANIFEST_NAME).exists()
+        if previous and previous.get("pid") != os.getpid():
+            self.stale = previous  # a lock file left by a run that died holding it
+
+    def release(self) -> None:
+        if self._lock is None:
+            return
+        lock, self._lock = self._lock, None
+        try:
+            # Unlinked while held: a waiting opener of the old file sees it gone and retries.
+            self.path.unlink()
+        except OSError:
+            pass
+        lock.release()
+
+    def __enter__(self) -> _FolderLock:
+        return self
+
+    def __exit__(self, kind, exc, tb) -> None:
+        self.release()
+
+
+# ----------------------------------------------------------------------------------------------
 # generate
 # ----------------------------------------------------------------------------------------------
 
@@ -1000,6 +1106,51 @@ def generate(
             shards finished before stay valid and a rerun resumes.
         ImportError: backend "ray" without ray installed.
     """
+    with _FolderLock() as lock:
+        return _generate(
+            lock,
+            out_dir,
+            n_objects,
+            count,
+            cases,
+            planners,
+            seed,
+            shard_size,
+            backend,
+            workers,
+            replan,
+            progress,
+            motion=motion,
+            batch_size=batch_size,
+            devices=devices,
+            settings=settings,
+            distribution=distribution,
+            _kernel_path=_kernel_path,
+        )
+
+
+def _generate(
+    lock: _FolderLock,
+    out_dir: str | os.PathLike,
+    n_objects: Sequence[int] = (20,),
+    count: int = 1000,
+    cases: Sequence[str] = ("I", "II", "III"),
+    planners: Sequence[str] = ("proposed",),
+    seed: int = 0,
+    shard_size: int = 100000,
+    backend: str = "local",
+    workers: int = 1,
+    replan: str = "always",
+    progress: bool = True,
+    *,
+    motion: str = "none",
+    batch_size: int = DEFAULT_BATCH_SIZE,
+    devices: int | None = None,
+    settings: PlannerSettings | None = None,
+    distribution: SceneDistribution | None = None,
+    _kernel_path: str = "mesh",
+) -> GenerateSummary:
+    """`generate` with the folder lock `lock` (taken once the folder exists)."""
     t_start = time.perf_counter()
     if motion not in ("none", "ompl"):
         raise ValueError(f"motion: expected 'none' or 'ompl', got {motion!r}")
@@ -1075,7 +1226,15 @@ def generate(
     out = Path(out_dir)
     if out.exists() and not out.is_dir():
         raise ValueError(f"{out}: exists and is not a folder")
+    created = not out.exists()
     out.mkdir(parents=True, exist_ok=True)
+    lock.acquire(out, created)  # before anything in the folder is read, written or removed
+    if lock.stale and progress:
+        print(
+            f"jaxretrieve: note: {out}: took over the lock of a run that is gone "
+            f"({_describe_holder(lock.stale)})",
+            file=sys.stderr,
+        )
     plan = _shards(n_objects, int(count), int(shard_size))
     done: dict[str, dict] = {}
     if (out / MANIFEST_NAME).exists():

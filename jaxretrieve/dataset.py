@@ -16,8 +16,10 @@ from ._dataset import CARD_NAME as CARD_NAME
 from ._dataset import COLUMNS as COLUMNS
 from ._dataset import DATA_DIR as DATA_DIR
 from ._dataset import DATASET_FORMAT as DATASET_FORMAT
+from ._dataset import LOCK_NAME as LOCK_NAME
 from ._dataset import MANIFEST_NAME as MANIFEST_NAME
 from ._dataset import PARQUET_OPTIONS as PARQUET_OPTIONS
+from ._dataset import FolderLockedError as FolderLockedError
 from ._dataset import GenerateSummary as GenerateSummary
 from ._dataset import dataset_card as dataset_card
 from ._dataset import generate as generate
@@ -33,8 +35,10 @@ __all__ = [
     "COLUMNS",
     "DATA_DIR",
     "DATASET_FORMAT",
+    "LOCK_NAME",
     "MANIFEST_NAME",
     "PARQUET_OPTIONS",
+    "FolderLockedError",
     "GenerateSummary",
     "dataset_card",
     "generate",

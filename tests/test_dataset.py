@@ -267,7 +267,40 @@ def test_kill_and_resume_gives_identical_files(tmp_path):
         stderr=subprocess.PIPE,
     )
     deadline = time.monotonic() + 300
+    lock = killed / ds.LOCK_NAME
     try:
+        # A second writer (another seed) while the first holds the folder's lock: refused with
+        # exit 2 naming the holder; the first is stopped meanwhile, so it surely holds the lock.
+        while time.monotonic() < deadline and proc.poll() is None:
+            if lock.is_file() and f'"pid": {proc.pid}' in lock.read_text():
+                break
+            time.sleep(0.005)
+        assert proc.poll() is None, proc.stderr.read().decode()
+        proc.send_signal(signal.SIGSTOP)
+        before = files_of(killed)
+        t0 = time.monotonic()
+        second = subprocess.run(
+            [
+                PYTHON,
+                "-m",
+                "jaxretrieve.cli",
+                *argv[:-2],
+                "4",
+                "--no-progress",
+                "--out",
+                str(killed),
+            ],
+            cwd=REPO,
+            capture_output=True,
+            text=True,
+            timeout=120,
+        )
+        print(f"second writer refused after {time.monotonic() - t0:.2f} s (start-up included)")
+        proc.send_signal(signal.SIGCONT)
+        assert second.returncode == 2, second.stderr
+        assert "Traceback" not in second.stderr and len(second.stderr.splitlines()) == 1
+        assert "another run is writing" in second.stderr and f"pid {proc.pid}" in second.stderr
+        assert files_of(killed) == before  # nothing touched, its temporary files included
         while time.monotonic() < deadline and proc.poll() is None:
             if killed.is_dir() and any(killed.glob("data/n12-shard*.parquet")):
                 break
@@ -292,10 +325,42 @@ def test_kill_and_resume_gives_identical_files(tmp_path):
         man = json.loads((killed / "manifest.json").read_text())
         if not man["complete"]:  # killed mid-run: verify says so
             assert any("not complete" in p for p in ds.verify(killed))
-    assert main([*argv, "--out", str(killed)]) == 0  # resume
+    if was_running:  # the lock file of the killed run is left: the kernel released its lock
+        assert f'"pid": {proc.pid}' in lock.read_text()
+    assert main([*argv, "--out", str(killed)]) == 0  # resume: takes the stale lock over
     assert main([*argv, "--out", str(fresh)]) == 0  # uninterrupted
+    assert not lock.exists()
     assert_same_bytes(killed, fresh)
     assert ds.verify(killed) == []
+
+
+def test_second_writer_is_refused_and_keeps_the_holders_temporary_files(tmp_path, capsys):
+    out = tmp_path / "busy"
+    (out / "data").mkdir(parents=True)
+    tmp = out / "data" / ".n12-shard00000.parquet.abc123.tmp"  # the holder's half-written shard
+    tmp.write_bytes(b"half")
+    holder = dsmod._FolderLock()
+    holder.acquire(out, created=False)  # another open file description: flock conflicts
+    try:
+        info = json.loads((out / ds.LOCK_NAME).read_text())
+        assert info["pid"] == os.getpid() and info["host"] and info["started"]
+        with pytest.raises(
+            ds.FolderLockedError, match=rf"another run is writing.*pid {os.getpid()}"
+        ):
+            ds.generate(out, cases=("I",), shard_size=100, **KW)
+        argv = ["generate", "--n-objects", str(N), "--count", "10", "--out", str(out)]
+        assert main([*argv, "--no-progress"]) == 2
+        err = capsys.readouterr().err
+        assert len(err.splitlines()) == 1 and f"pid {os.getpid()}" in err, err
+        assert tmp.read_bytes() == b"half" and not (out / "manifest.json").exists()
+    finally:
+        holder.release()
+    assert not (out / ds.LOCK_NAME).exists()
+    # A lock file left by a dead run (no flock held): taken over, the temporary file removed.
+    (out / ds.LOCK_NAME).write_text(json.dumps({"pid": 2**22 + 7, "host": "gone"}))
+    ds.generate(out, cases=("I",), shard_size=100, **{**KW, "count": 100, "progress": True})
+    assert "took over the lock" in capsys.readouterr().err
+    assert not tmp.exists() and not (out / ds.LOCK_NAME).exists() and ds.verify(out) == []
 
 
 def test_refuses_mismatched_parameters(ref, tmp_path, capsys):
