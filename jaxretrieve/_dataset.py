@@ -1017,6 +1017,29 @@ class _FolderLock:
         if previous and previous.get("pid") != os.getpid():
             self.stale = previous  # a lock file left by a run that died holding it
 
+    def discard_unfinished(self) -> None:
+        """After a failure: remove what a fresh run wrote if it finished no shard."""
+        if self._lock is None or not self.fresh:
+            return
+        folder = self.folder
+        try:
+            man = json.loads((folder / MANIFEST_NAME).read_text(encoding="utf-8"))
+            if man.get("shards"):
+                return
+        except FileNotFoundError:
+            pass
+        except (OSError, ValueError, AttributeError):
+            return
+        for name in (MANIFEST_NAME, CARD_NAME):
+            try:
+                (folder / name).unlink()
+            except FileNotFoundError:
+                pass
+        try:
+            (folder / DATA_DIR).rmdir()  # only if empty
+        except OSError:
+            pass
+
     def release(self) -> None:
         if self._lock is None:
             return
@@ -1027,12 +1050,21 @@ class _FolderLock:
         except OSError:
             pass
         lock.release()
+        if self.created:
+            try:
+                self.folder.rmdir()  # a new folder that a failed first shard left empty
+            except OSError:
+                pass
 
     def __enter__(self) -> _FolderLock:
         return self
 
     def __exit__(self, kind, exc, tb) -> None:
-        self.release()
+        try:
+            if kind is not None:
+                self.discard_unfinished()
+        finally:
+            self.release()
 
 
 # ----------------------------------------------------------------------------------------------

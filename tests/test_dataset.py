@@ -583,7 +583,12 @@ def test_crowded_distribution_fails_with_the_sampler_message(tmp_path):
     crowded = jr.SceneDistribution(shelf_size=(0.2, 0.15, 0.45), max_rounds=4)
     with pytest.raises(ValueError, match="could not place 12 objects in scene 0"):
         ds.generate(tmp_path / "c", cases=("I",), shard_size=100, distribution=crowded, **KW)
-    assert not list((tmp_path / "c" / "data").iterdir())
+    assert not (tmp_path / "c").exists()  # the first shard never finished: nothing is left
+    # Into an existing (empty) folder: the folder stays, empty.
+    (tmp_path / "d").mkdir()
+    with pytest.raises(ValueError, match="could not place 12 objects"):
+        ds.generate(tmp_path / "d", cases=("I",), shard_size=100, distribution=crowded, **KW)
+    assert list((tmp_path / "d").iterdir()) == []
 
 
 def test_public_names():
