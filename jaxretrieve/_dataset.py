@@ -78,6 +78,7 @@ from ._planners import (
 )
 from ._scene import (
     _GRID_KEYS,
+    MAX_OBJECTS,
     SceneBatch,
     SceneDistribution,
     _grid_ints,
@@ -124,6 +125,12 @@ DEFAULT_BATCH_SIZE = 8192
 TGRAPH_CHUNK = 512
 """Scenes per step of the initial T-graph kernel, per device (bounds its memory)."""
 _MAX_DEVICES = 4096
+MAX_COUNT = 2**30
+"""Most scenes per N in one dataset (scene indices are int32, with room for batch padding)."""
+MAX_BATCH_SIZE = 2**24
+"""Largest `batch_size` (scenes per kernel call)."""
+MAX_SHARDS = 100_000
+"""Most shards in one dataset (all N together): bounds the manifest and every check of it."""
 
 PARQUET_OPTIONS: dict[str, Any] = dict(
     compression="zstd",
@@ -437,6 +444,8 @@ def _read_manifest(out_dir: Path) -> dict[str, Any]:
         man = json.loads(text)
     except ValueError as exc:
         raise ValueError(f"{path}: invalid JSON ({exc})") from None
+    except RecursionError:
+        raise ValueError(f"{path}: invalid JSON (nested too deeply)") from None
     if isinstance(man, dict) and man.get("format") in OLD_FORMATS:
         raise ValueError(
             f"{path}: dataset format {man['format']!r} (shards beside manifest.json) is not "
@@ -450,13 +459,59 @@ def _read_manifest(out_dir: Path) -> dict[str, Any]:
         if not isinstance(man.get(key), kind):
             raise ValueError(f"{path}: {key!r}: expected a JSON {kind.__name__}")
     try:
-        p = man["parameters"]
-        _shards(p["n_objects"], int(p["count"]), int(p["shard_size"]))
-        for s in man["shards"]:
-            str(s["file"]), int(s["rows"]), str(s["sha256"])
+        _check_manifest(man)
     except (KeyError, TypeError, ValueError) as exc:
         raise ValueError(f"{path}: malformed manifest ({type(exc).__name__}: {exc})") from None
     return man
+
+
+_SHA256_RE = re.compile(r"^[0-9a-f]{64}$")
+
+
+def _check_manifest(man: dict[str, Any]) -> None:
+    """Types and limits of a manifest's parameters and shard entries, before any of it is used
+    (cheap: no shard list of the parameters is built before its size is known)."""
+    p = man["parameters"]
+    ns = p["n_objects"]
+    if not isinstance(ns, list) or not ns:
+        raise ValueError(f"n_objects: expected a non-empty list, got {ns!r}")
+    for n in ns:
+        if not _is_int(n) or not 1 <= n <= MAX_OBJECTS:
+            raise ValueError(f"n_objects: expected integers in [1, {MAX_OBJECTS}], got {n!r}")
+    if len(set(ns)) != len(ns):
+        raise ValueError(f"n_objects: repeated value in {ns}")
+    for key, hi in (("count", MAX_COUNT), ("shard_size", MAX_COUNT), ("seed", 2**32 - 1)):
+        v = p[key]
+        lo = 0 if key == "seed" else 1
+        if not _is_int(v) or not lo <= v <= hi:
+            raise ValueError(f"{key}: expected an integer in [{lo}, {hi}], got {v!r}")
+    n_shards = len(ns) * math.ceil(p["count"] / p["shard_size"])
+    if n_shards > MAX_SHARDS:
+        raise ValueError(f"{n_shards} shards exceed the limit of {MAX_SHARDS} (MAX_SHARDS)")
+    runs = p["runs"]
+    if not isinstance(runs, list) or not all(
+        isinstance(r, list) and len(r) == 2 and all(isinstance(x, str) for x in r) for r in runs
+    ):
+        raise ValueError(f"runs: expected a list of [planner, case] pairs, got {runs!r}")
+    shards = man["shards"]
+    if len(shards) > n_shards:
+        raise ValueError(f"shards: {len(shards)} entries for {n_shards} shards of the parameters")
+    seen = set()
+    for e in shards:
+        if not isinstance(e, dict):
+            raise ValueError(f"shards: expected JSON objects, got {e!r:.80}")
+        f, rows, digest = e["file"], e["rows"], e["sha256"]
+        if not isinstance(f, str):
+            raise ValueError(f"shards: file: expected a string, got {f!r:.80}")
+        if not _is_int(rows) or not 1 <= rows <= p["shard_size"]:
+            raise ValueError(
+                f"shards: {f}: rows: expected an integer in [1, {p['shard_size']}], got {rows!r}"
+            )
+        if not isinstance(digest, str) or not _SHA256_RE.match(digest):
+            raise ValueError(f"shards: {f}: sha256: expected 64 hex digits, got {digest!r:.80}")
+        if f in seen:
+            raise ValueError(f"shards: {f} is listed twice")
+        seen.add(f)
 
 
 def dataset_card(parameters: dict[str, Any]) -> str:
@@ -1213,10 +1268,21 @@ def _generate(
         raise ValueError(f"devices: expected a positive integer or None, got {devices!r}")
     if _kernel_path not in ("mesh", "plain"):
         raise ValueError(f"_kernel_path: expected 'mesh' or 'plain', got {_kernel_path!r}")
-    # Room for the batch padding: the rounding up to the device count included.
-    max_count = 2**31 - batch_size - _MAX_DEVICES
-    if count > max_count:
-        raise ValueError(f"count: at most {max_count} scenes per N, got {count}")
+    # MAX_COUNT + MAX_BATCH_SIZE + _MAX_DEVICES < 2**31: room for the batch padding.
+    if count > MAX_COUNT:
+        raise ValueError(
+            f"count: {count} exceeds the limit of {MAX_COUNT} scenes per N (MAX_COUNT)"
+        )
+    if batch_size > MAX_BATCH_SIZE:
+        raise ValueError(
+            f"batch_size: {batch_size} exceeds the limit of {MAX_BATCH_SIZE} (MAX_BATCH_SIZE)"
+        )
+    n_shards = len(n_objects) * math.ceil(count / shard_size)
+    if n_shards > MAX_SHARDS:
+        raise ValueError(
+            f"{n_shards} shards exceed the limit of {MAX_SHARDS} per dataset (MAX_SHARDS): use a "
+            "larger shard_size"
+        )
     cases = _check_choices("cases", cases, CASES)
     planners = _check_choices("planners", planners, PLANNERS)
     if replan not in REPLAN_MODES:
@@ -1239,6 +1305,8 @@ def _generate(
     dist = distribution if distribution is not None else SceneDistribution()
     if not isinstance(dist, SceneDistribution):
         raise ValueError("distribution: expected a SceneDistribution")
+    for n in n_objects:
+        dist.check_n_objects(n)
     run_settings = [
         ((p, c), dataclasses.replace(base, planner=p, case=c, replan=replan)) for p, c in runs
     ]

@@ -27,7 +27,7 @@ from typing import Any
 
 import numpy as np
 
-from ._scene import Scene, SceneBatch
+from ._scene import MAX_OBJECTS, Scene, SceneBatch
 
 __all__ = [
     "SCENE_FORMAT",
@@ -39,6 +39,10 @@ __all__ = [
 ]
 
 SCENE_FORMAT = "jaxretrieve.scene/1"
+MAX_LINE_BYTES = 1 << 20
+"""Longest JSON line of a `.jsonl` scene file (one scene of `MAX_OBJECTS` objects takes ~20 kB)."""
+MAX_JSON_BYTES = 16 << 20
+"""Largest `.json` scene file (one scene or a list); larger collections belong in `.jsonl`."""
 _TOP_KEYS = {"format", "shelf", "robot", "camera", "objects", "target", "meta"}
 
 
@@ -112,6 +116,11 @@ def scene_from_json(obj: Any) -> Scene:
     objects = _need(obj, "objects", "scene")
     if not isinstance(objects, list):
         raise ValueError(f"objects: expected a list, got {type(objects).__name__}")
+    if len(objects) > MAX_OBJECTS:
+        raise ValueError(
+            f"objects: {len(objects)} objects exceed the limit of {MAX_OBJECTS} per scene "
+            "(MAX_OBJECTS)"
+        )
     xy, radius, height = [], [], []
     for i, o in enumerate(objects):
         where = f"objects[{i}]"
@@ -134,6 +143,11 @@ def scene_from_json(obj: Any) -> Scene:
 
 def _iter_json_objects(path: Path) -> Iterator[tuple[str, Any]]:
     """(location, parsed JSON) for a .json file (one scene or a list) or JSON lines."""
+    if path.suffix != ".jsonl" and path.stat().st_size > MAX_JSON_BYTES:
+        raise ValueError(
+            f"{path}: {path.stat().st_size} bytes exceed the limit of {MAX_JSON_BYTES} for a "
+            ".json scene file (MAX_JSON_BYTES); write many scenes as .jsonl"
+        )
     try:
         text = path.read_text(encoding="utf-8")
     except UnicodeDecodeError as exc:
@@ -142,11 +156,18 @@ def _iter_json_objects(path: Path) -> Iterator[tuple[str, Any]]:
         for lineno, line in enumerate(text.splitlines(), 1):
             if not line.strip():
                 continue
+            if len(line) > MAX_LINE_BYTES:
+                raise ValueError(
+                    f"{path}:{lineno}: a line of {len(line)} characters exceeds the limit of "
+                    f"{MAX_LINE_BYTES} for one scene (MAX_LINE_BYTES)"
+                )
             try:
                 obj = json.loads(line)
             except ValueError as exc:  # JSONDecodeError, or e.g. an over-long integer literal
                 msg = exc.msg if isinstance(exc, json.JSONDecodeError) else str(exc)
                 raise ValueError(f"{path}:{lineno}: invalid JSON ({msg})") from None
+            except RecursionError:
+                raise ValueError(f"{path}:{lineno}: invalid JSON (nested too deeply)") from None
             yield f"{path}:{lineno}", obj
         return
     try:
@@ -155,6 +176,8 @@ def _iter_json_objects(path: Path) -> Iterator[tuple[str, Any]]:
         raise ValueError(f"{path}: invalid JSON ({exc.msg} at line {exc.lineno})") from None
     except ValueError as exc:  # e.g. an integer literal longer than Python accepts
         raise ValueError(f"{path}: invalid JSON ({exc})") from None
+    except RecursionError:
+        raise ValueError(f"{path}: invalid JSON (nested too deeply)") from None
     if isinstance(data, list):
         for i, item in enumerate(data):
             yield f"{path}[{i}]", item

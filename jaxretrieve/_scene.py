@@ -18,6 +18,8 @@ import numpy as np
 
 __all__ = [
     "DEFAULT_SHELF_SIZE",
+    "MAX_OBJECTS",
+    "MAX_SHELF_SIZE_M",
     "VALIDATION_TOL_M",
     "Scene",
     "SceneBatch",
@@ -30,6 +32,36 @@ DEFAULT_SHELF_SIZE = (0.9, 0.45, 0.45)
 
 VALIDATION_TOL_M = 1e-9
 """Slack (metres) allowed by the validity rules for float64 rounding of user input."""
+
+MAX_OBJECTS = 256
+"""Most objects in one scene (target included), checked wherever scenes come in (files,
+`Scene.create`, sampling, datasets, the CLI): it bounds the T-graph ((N + 1)^2 edges per scene),
+the pairwise checks and the planners' loops. The paper's scenes have 12 to 20."""
+
+MAX_SHELF_SIZE_M = 2.0
+"""Largest shelf dimension (width, depth or height) in metres: it bounds the perception voxel
+grid (about (L / 1.5 cm)^3 cells). The paper's shelf is 0.9 x 0.45 x 0.45 m."""
+
+MAX_POINT_M = 100.0
+"""Largest |coordinate| of the robot's home point and the camera, metres (shelf frame)."""
+
+_DENSEST_PACKING = math.pi / (2 * math.sqrt(3))  # hexagonal packing of equal disks in the plane
+
+
+def _check_n_objects(n: int) -> None:
+    if n > MAX_OBJECTS:
+        raise ValueError(
+            f"n_objects: {n} objects exceed the limit of {MAX_OBJECTS} per scene (MAX_OBJECTS)"
+        )
+
+
+def _check_shelf(shelf_size: Sequence[float]) -> None:
+    big = [float(v) for v in shelf_size if not float(v) <= MAX_SHELF_SIZE_M]
+    if big:
+        raise ValueError(
+            f"shelf_size: {big[0]:g} m exceeds the limit of {MAX_SHELF_SIZE_M} m per dimension "
+            f"(MAX_SHELF_SIZE_M), got {[float(v) for v in shelf_size]}"
+        )
 
 
 def _default_robot_xy(shelf_size: Sequence[float]) -> tuple[float, float]:
@@ -93,6 +125,7 @@ class Scene:
         shelf = _as_float_array("shelf_size", shelf_size, (3,))
         xy_arr = _as_float_array("xy", xy, (None, 2))
         n = xy_arr.shape[0]
+        _check_n_objects(n)
         radius_arr = _as_float_array("radius", radius, (n,))
         height_arr = _as_float_array("height", height, (n,))
         robot = _as_float_array(
@@ -121,7 +154,16 @@ class Scene:
         width, depth, height = self.shelf_size
         if min(width, depth, height) <= 0:
             raise ValueError(f"shelf_size: every dimension must be > 0, got {self.shelf_size}")
+        _check_shelf(self.shelf_size)
+        for name in ("robot_xy", "camera_xyz"):
+            arr = getattr(self, name)
+            if np.abs(arr).max() > MAX_POINT_M:
+                raise ValueError(
+                    f"{name}: {arr.tolist()} is farther than {MAX_POINT_M} m from the shelf "
+                    "origin (MAX_POINT_M)"
+                )
         n = self.n_objects
+        _check_n_objects(n)
         if not 0 <= self.target < n:
             raise ValueError(f"target: index {self.target} out of range for {n} objects")
         for i in np.flatnonzero(self.radius <= 0):
@@ -373,6 +415,7 @@ class SceneDistribution:
             raise ValueError(f"SceneDistribution: non-finite parameter in {self}")
         if min(self.shelf_size) <= 0:
             raise ValueError(f"shelf_size: every dimension must be > 0, got {self.shelf_size}")
+        _check_shelf(self.shelf_size)
         lo, hi = self.diameter_range
         if not 0 < lo <= hi:
             raise ValueError(f"diameter_range: need 0 < lo <= hi, got {self.diameter_range}")
@@ -385,6 +428,27 @@ class SceneDistribution:
             raise ValueError("diameter_range: objects do not fit in the shelf")
         if self.candidates < 1 or self.max_rounds < 1:
             raise ValueError("candidates and max_rounds must be >= 1")
+
+    @property
+    def capacity(self) -> int:
+        """Most objects that can fit on the shelf floor, by area: N disks of diameter at least
+        the smallest one cover no more than the densest packing's share of W x D (an upper
+        bound; the sampler's random sequential placement gives up well below it)."""
+        w, d = self.shelf_size[0], self.shelf_size[1]
+        r = self.diameter_range[0] / 2
+        return int(_DENSEST_PACKING * w * d / (math.pi * r * r))
+
+    def check_n_objects(self, n_objects: int) -> None:
+        """Raises `ValueError` naming the limit when n_objects exceeds `MAX_OBJECTS` or the
+        shelf's `capacity` (checked up front: a crowded sampler would only fail late)."""
+        _check_n_objects(int(n_objects))
+        if n_objects > self.capacity:
+            w, d = self.shelf_size[0], self.shelf_size[1]
+            raise ValueError(
+                f"n_objects: {n_objects} objects of diameter >= {self.diameter_range[0]:g} m "
+                f"cannot fit on a {w:g} x {d:g} m shelf floor (at most {self.capacity} by "
+                "area, the densest packing)"
+            )
 
     @property
     def quantum_um(self) -> int:
@@ -546,6 +610,9 @@ def sample_scenes(
         if unknown:
             raise ValueError(f"unknown scene-distribution parameter(s): {sorted(unknown)}")
         dist = dataclasses.replace(dist, **overrides)
+    dist.check_n_objects(int(n_objects))
+    if m > MAX_OBJECTS:
+        raise ValueError(f"max_objects: {m} exceeds the limit of {MAX_OBJECTS} (MAX_OBJECTS)")
     grid = _grid_ints(dist)
     if grid["w"] - 2 * grid["r_hi"] - 2 < 0 or grid["d"] - 2 * grid["r_hi"] - 2 < 0:
         raise ValueError("objects of this size do not fit in the shelf")

@@ -37,6 +37,29 @@ def _positive_int(text: str) -> int:
     return v
 
 
+def _n_objects(text: str) -> int:
+    from ._scene import MAX_OBJECTS
+
+    v = _positive_int(text)
+    if v > MAX_OBJECTS:
+        raise argparse.ArgumentTypeError(
+            f"{v} objects exceed the limit of {MAX_OBJECTS} per scene (MAX_OBJECTS)"
+        )
+    return v
+
+
+def _check_fit(n_objects) -> None:
+    """Every N fits the paper's shelf (by area), checked before any work starts."""
+    from ._scene import SceneDistribution
+
+    dist = SceneDistribution()
+    for n in n_objects:
+        try:
+            dist.check_n_objects(n)
+        except ValueError as exc:
+            raise CliError(f"--n-objects: {exc}") from None
+
+
 def _nonneg_float(text: str) -> float:
     try:
         v = float(text)
@@ -62,7 +85,7 @@ def _build_parser() -> argparse.ArgumentParser:
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
 
     s = sub.add_parser("sample", help="sample scenes of the paper's distribution to JSON lines")
-    s.add_argument("--n-objects", type=_positive_int, default=20)
+    s.add_argument("--n-objects", type=_n_objects, default=20)
     s.add_argument("--count", type=_positive_int, default=1000)
     s.add_argument("--seed", type=_seed, default=0)
     s.add_argument("--start-index", type=int, default=0)
@@ -91,7 +114,7 @@ def _build_parser() -> argparse.ArgumentParser:
     e = sub.add_parser("experiment", help="the paper's experiment (Tables I-II) at task level")
     e.add_argument("--task-level", action="store_true", help="motion always feasible (required)")
     e.add_argument("--motion", default="none", choices=["none", "ompl"])
-    e.add_argument("--n-objects", type=_positive_int, nargs="+", default=[12, 16, 20])
+    e.add_argument("--n-objects", type=_n_objects, nargs="+", default=[12, 16, 20])
     e.add_argument("--instances", type=_positive_int, default=1000)
     e.add_argument("--seed", type=_seed, default=0)
     e.add_argument("--cases", nargs="+", default=["I", "II", "III"], choices=["I", "II", "III"])
@@ -119,7 +142,7 @@ def _build_parser() -> argparse.ArgumentParser:
     g = sub.add_parser(
         "generate", help="generate a dataset: DIR/data/*.parquet, DIR/manifest.json, DIR/README.md"
     )
-    g.add_argument("--n-objects", type=_positive_int, nargs="+", default=[20])
+    g.add_argument("--n-objects", type=_n_objects, nargs="+", default=[20])
     g.add_argument("--count", type=_positive_int, default=1000, help="scenes per N")
     g.add_argument("--case", nargs="+", default=["I", "II", "III"], choices=["I", "II", "III"])
     g.add_argument(
@@ -162,7 +185,7 @@ def _build_parser() -> argparse.ArgumentParser:
 
     d = sub.add_parser("demo", help="sample, build T-graphs, plan, print a summary table")
     d.add_argument("--count", type=_positive_int, default=1000, help="scenes per N")
-    d.add_argument("--n-objects", type=_positive_int, nargs="+", default=[12, 16, 20])
+    d.add_argument("--n-objects", type=_n_objects, nargs="+", default=[12, 16, 20])
     d.add_argument("--seed", type=_seed, default=0)
     return p
 
@@ -325,6 +348,8 @@ def _cmd_experiment(args) -> None:
         raise CliError("--task-level and --motion ompl exclude each other")
     from ._experiment import EXPERIMENT_FORMAT, format_table, run_task_level_experiment
 
+    _check_fit(args.n_objects)
+
     base = _planner_settings(args)
 
     def progress(row):
@@ -464,6 +489,7 @@ def _cmd_demo(args) -> None:
 
     from . import relocpath, sample_scenes, tgraph
 
+    _check_fit(args.n_objects)
     header = (
         f"{'N':>3} {'rule':>6} {'scenes':>7} {'reachable':>10} {'#relocated':>14} "
         f"{'accessible':>11} {'graphs/s':>10}"

@@ -382,3 +382,81 @@ def test_experiment_task_level(tmp_path, capsys):
 def test_experiment_needs_task_level(capsys):
     rc, out, err = run_main(capsys, "experiment", "--instances", 4)
     assert_one_line_error(rc, err, "task-level")
+
+
+# ----------------------------------------------------------------------------------------------
+# Sizes past the documented limits: one line, exit 2, before any work (issue 12, items 3-4)
+# ----------------------------------------------------------------------------------------------
+
+
+def _scene_text(**edit) -> str:
+    obj = _valid_obj()
+    obj.update(edit)
+    return json.dumps(obj)
+
+
+def _limit_inputs(tmp: Path) -> list[tuple[list[str], str]]:
+    """(argv, needle) of inputs past a limit; the files are written into `tmp`."""
+    deep = tmp / "deep.json"
+    deep.write_text("[" * 100_000 + "]" * 100_000)
+    deep_line = tmp / "deep.jsonl"
+    deep_line.write_text(_scene_text() + "\n" + '{"a":' * 100_000 + "1" + "}" * 100_000 + "\n")
+    # 10^6 objects (45 MB): refused by size before parsing; 300 objects: by count.
+    obj = '{"xy":[0.1,0.1],"radius":0.01,"height":0.05}'
+    text = _scene_text(objects=[])
+    many, many_line, some = tmp / "many.json", tmp / "many.jsonl", tmp / "some.jsonl"
+    many.write_text(text.replace('"objects": []', '"objects": [' + ",".join([obj] * 10**6) + "]"))
+    many_line.write_text(many.read_text() + "\n")
+    some.write_text(text.replace('"objects": []', '"objects": [' + ",".join([obj] * 300) + "]"))
+    files = []
+    for name, width in (("huge", 1e30), ("big", 1e6)):
+        f = tmp / f"{name}.json"
+        f.write_text(_scene_text(shelf={"width": width, "depth": width, "height": 0.45}))
+        files.append(f)
+    out = str(tmp / "o.jsonl")
+    return [
+        (["plan", str(deep)], "nested too deeply"),
+        (["plan", str(deep_line)], "deep.jsonl:2: invalid JSON (nested too deeply)"),
+        (["plan", str(many)], "exceed the limit of 16777216 for a .json scene file"),
+        (["plan", str(many_line)], "many.jsonl:1: a line of"),
+        (["plan", str(some)], "some.jsonl:1: objects: 300 objects exceed the limit of 256"),
+        (["plan", str(files[0])], "exceeds the limit of 2.0 m"),
+        (["plan", str(files[1])], "exceeds the limit of 2.0 m"),
+        (["sample", "--n-objects", "1000000", "--out", out], "limit of 256"),
+        (["sample", "--n-objects", "200", "--out", out], "at most 187 by area"),
+        (["demo", "--n-objects", "12", "1000000"], "limit of 256"),
+        (["demo", "--n-objects", "12", "200"], "at most 187"),
+        (["experiment", "--task-level", "--n-objects", "1000000"], "limit of 256"),
+        (["experiment", "--task-level", "--n-objects", "12", "190"], "at most 187"),
+        (["generate", "--n-objects", "1000000", "--out", str(tmp / "g")], "limit of 256"),
+        (["generate", "--n-objects", "200", "--out", str(tmp / "g")], "at most 187"),
+        (["generate", "--count", str(10**12), "--out", str(tmp / "g")], "MAX_COUNT"),
+        (["generate", "--shard-size", "1", "--out", str(tmp / "g")], "MAX_SHARDS"),
+    ]
+
+
+def test_sizes_past_the_limits_are_one_line_errors(tmp_path, capsys):
+    for argv, needle in _limit_inputs(tmp_path):
+        if "--shard-size" in argv:
+            argv = [*argv, "--count", "200000"]
+        rc, out, err = run_main(capsys, *argv)
+        assert_one_line_error(rc, err, needle)
+        assert out == "", (argv, out)
+    assert not (tmp_path / "g").exists() and not (tmp_path / "o.jsonl").exists()
+
+
+@pytest.mark.slow
+def test_sizes_past_the_limits_as_a_user_runs_them(tmp_path):
+    """The same inputs through the entry point: no traceback, none runs for 10 s."""
+    for argv, needle in _limit_inputs(tmp_path):
+        if "--shard-size" in argv:
+            argv = [*argv, "--count", "200000"]
+        proc = subprocess.run(
+            [PYTHON, "-m", "jaxretrieve.cli", *argv],
+            capture_output=True,
+            text=True,
+            timeout=10,
+            cwd=REPO,
+        )
+        assert proc.returncode == 2 and "Traceback" not in proc.stderr, (argv, proc.stderr)
+        assert needle in proc.stderr and len(proc.stderr.splitlines()) == 1, proc.stderr

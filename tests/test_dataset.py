@@ -451,6 +451,45 @@ def test_verify_catches_corruption_and_missing_shard(ref, tmp_path, capsys):
     assert_same_bytes(d, ref)
 
 
+def _edit_manifest(src: Path, dst: Path, edit) -> Path:
+    shutil.copytree(src, dst)
+    man = json.loads((dst / "manifest.json").read_text())
+    edit(man)
+    (dst / "manifest.json").write_text(json.dumps(man))
+    return dst
+
+
+@pytest.mark.parametrize(
+    "edit, needle",
+    [
+        (lambda m: m["parameters"].update(shard_size=0), "shard_size: expected an integer"),
+        (lambda m: m["parameters"].update(count=10**12), "count: expected an integer in [1, "),
+        (lambda m: m["parameters"].update(count=2**30, shard_size=1), "MAX_SHARDS"),
+        (lambda m: m["parameters"].update(n_objects=[10**6]), "n_objects: expected integers"),
+        (lambda m: m["parameters"].update(seed="0"), "seed: expected an integer"),
+        (lambda m: m["shards"][0].update(file=["data", "x"]), "file: expected a string"),
+        (lambda m: m["shards"][0].update(rows=100.0), "rows: expected an integer"),
+        (lambda m: m["shards"][0].update(rows=True), "rows: expected an integer"),
+        (lambda m: m["shards"][0].update(rows=10**15), "rows: expected an integer"),
+        (lambda m: m["shards"][0].update(sha256=None), "sha256: expected 64 hex digits"),
+        (lambda m: m["shards"].append(dict(m["shards"][0])), "shards: 4 entries for 3 shards"),
+        (lambda m: m["shards"].__setitem__(1, dict(m["shards"][0])), "is listed twice"),
+        (lambda m: m["shards"].__setitem__(0, [1]), "expected JSON objects"),
+    ],
+)
+def test_malformed_manifest_is_one_line_in_verify_and_resume(ref, tmp_path, capsys, edit, needle):
+    d = _edit_manifest(ref, tmp_path / "d", edit)
+    before = files_of(d)
+    assert main(["dataset", "verify", str(d)]) == 2
+    err = capsys.readouterr().err
+    assert len(err.splitlines()) == 1 and "malformed manifest" in err and needle in err, err
+    argv = ["generate", "--n-objects", str(N), "--count", str(COUNT), "--case", "I", "II"]
+    assert main([*argv, "--shard-size", "100", "--out", str(d), "--no-progress"]) == 2
+    err = capsys.readouterr().err
+    assert len(err.splitlines()) == 1 and needle in err, err
+    assert files_of(d) == before
+
+
 def test_write_error_names_the_shard_and_keeps_finished_ones(tmp_path, monkeypatch, capsys):
     out, fresh = tmp_path / "full", tmp_path / "fresh"
     real = dsmod._write_shard

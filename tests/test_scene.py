@@ -450,8 +450,31 @@ def test_bad_distribution_is_rejected(kwargs):
 
 
 def test_crowded_request_fails_instead_of_hanging():
-    with pytest.raises(ValueError, match=r"could not place 400 objects"):
-        sample_scenes(0, 1, 400, max_rounds=4)
+    # 12 of the 13 disks that fit by area: the sampler gives up (and says so).
+    with pytest.raises(ValueError, match=r"could not place 12 objects"):
+        sample_scenes(0, 1, 12, shelf_size=(0.2, 0.15, 0.45), max_rounds=4)
+    # Past the shelf's capacity by area (187 disks of 5 cm) or MAX_OBJECTS: refused up front.
+    with pytest.raises(ValueError, match=r"188 objects .*at most 187 by area"):
+        sample_scenes(0, 1, 188)
+    with pytest.raises(ValueError, match=r"257 objects exceed the limit of 256"):
+        sample_scenes(0, 1, 257, shelf_size=(2.0, 2.0, 0.45))
+
+
+def test_scene_limits():
+    import jaxretrieve._scene as sc
+
+    assert SceneDistribution().capacity == 187  # floor(pi / (2 sqrt 3) * 0.405 / (pi 0.025^2))
+    xy = [[0.05 + 0.1 * (i % 19), 0.05 + 0.1 * (i // 19)] for i in range(sc.MAX_OBJECTS + 1)]
+    with pytest.raises(ValueError, match="257 objects exceed the limit of 256"):
+        Scene.create(xy, [0.01] * len(xy), [0.05] * len(xy), 0, shelf_size=(2.0, 2.0, 0.45))
+    Scene.create(xy[:256], [0.01] * 256, [0.05] * 256, 0, shelf_size=(2.0, 2.0, 0.45))
+    for size in ((2.01, 0.45, 0.45), (0.9, 1e30, 0.45)):
+        with pytest.raises(ValueError, match="exceeds the limit of 2.0 m"):
+            Scene.create([[0.1, 0.1]], [0.05], [0.05], 0, shelf_size=size)
+        with pytest.raises(ValueError, match="exceeds the limit of 2.0 m"):
+            SceneDistribution(shelf_size=size)
+    with pytest.raises(ValueError, match="camera_xyz.*farther than 100.0 m"):
+        Scene.create([[0.1, 0.1]], [0.05], [0.05], 0, camera_xyz=(0.45, -1e9, 0.1))
 
 
 @pytest.mark.parametrize(
