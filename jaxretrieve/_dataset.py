@@ -2,8 +2,9 @@
 
 Layout of a dataset folder DIR (DESIGN.md, "Files"):
 
-    DIR/manifest.json                   format "jaxretrieve.dataset/2", parameters, schema,
-                                        shards (paths relative to DIR, rows, sha256)
+    DIR/manifest.json                   format "jaxretrieve.dataset/3", parameters, schema,
+                                        the card's sha256, shards (paths relative to DIR,
+                                        rows, sha256)
     DIR/README.md                       dataset card: YAML header with the Hugging Face
                                         `configs` / `data_files` of the shards, then the schema
     DIR/data/n{N}-shard{k:05d}.parquet  scenes [k * shard_size, (k + 1) * shard_size) of the
@@ -26,6 +27,10 @@ T-graph bits (`tgraph_bits`): the (N+1) x (N+1) adjacency of the initial scene (
 node N = the robot; its strict upper triangle read row-major, (0,1), (0,2), ..., (0,N), (1,2), ...,
 (N-1,N), packed with `np.packbits` (first bit = most significant bit of byte 0, zero padding at
 the end): N (N + 1) / 2 bits, ceil(N (N + 1) / 16) bytes. `unpack_tgraph(bits, N)` undoes it.
+
+Each shard's Parquet metadata (key "jaxretrieve") holds the format, seed, N, shard number,
+start index, row count and the manifest's full `parameters`: `verify` and a resume check them
+against the manifest, so an edited manifest is caught even when the shard checksums still match.
 
 Files are deterministic: the same parameters give byte-identical shards, card and manifest
 on any worker count, backend, batch size and device count (same package and pyarrow versions),
@@ -110,8 +115,8 @@ __all__ = [
     "verify",
 ]
 
-DATASET_FORMAT = "jaxretrieve.dataset/2"
-OLD_FORMATS = ("jaxretrieve.dataset/1",)
+DATASET_FORMAT = "jaxretrieve.dataset/3"
+OLD_FORMATS = ("jaxretrieve.dataset/1", "jaxretrieve.dataset/2")
 """Formats this version recognises and refuses (regenerate them)."""
 MANIFEST_NAME = "manifest.json"
 CARD_NAME = "README.md"
@@ -408,6 +413,7 @@ def _manifest(
             f.name: {"type": str(f.type), "description": f.metadata[b"description"].decode()}
             for f in sch
         },
+        "card_sha256": hashlib.sha256(dataset_card(params).encode()).hexdigest(),
         "n_shards": len(plan),
         "n_rows": sum(s.rows for s in plan),
         "complete": complete,
@@ -447,10 +453,15 @@ def _read_manifest(out_dir: Path) -> dict[str, Any]:
     except RecursionError:
         raise ValueError(f"{path}: invalid JSON (nested too deeply)") from None
     if isinstance(man, dict) and man.get("format") in OLD_FORMATS:
+        what = (
+            "shards beside manifest.json"
+            if man["format"] == OLD_FORMATS[0]
+            else "no parameters embedded in the shards, no card checksum"
+        )
         raise ValueError(
-            f"{path}: dataset format {man['format']!r} (shards beside manifest.json) is not "
-            f"supported by this version ({DATASET_FORMAT!r}: shards under {DATA_DIR}/, a "
-            f"{CARD_NAME} card); regenerate it into a new folder"
+            f"{path}: dataset format {man['format']!r} ({what}) is not supported by this "
+            f"version ({DATASET_FORMAT!r}: shards under {DATA_DIR}/ with the parameters in their "
+            f"metadata, a {CARD_NAME} card with its sha256); regenerate it into a new folder"
         )
     if not isinstance(man, dict) or man.get("format") != DATASET_FORMAT:
         got = man.get("format") if isinstance(man, dict) else type(man).__name__
@@ -493,6 +504,9 @@ def _check_manifest(man: dict[str, Any]) -> None:
         isinstance(r, list) and len(r) == 2 and all(isinstance(x, str) for x in r) for r in runs
     ):
         raise ValueError(f"runs: expected a list of [planner, case] pairs, got {runs!r}")
+    card = man["card_sha256"]
+    if not isinstance(card, str) or not _SHA256_RE.match(card):
+        raise ValueError(f"card_sha256: expected 64 hex digits, got {card!r:.80}")
     shards = man["shards"]
     if len(shards) > n_shards:
         raise ValueError(f"shards: {len(shards)} entries for {n_shards} shards of the parameters")
@@ -827,6 +841,7 @@ def _compute_shard(
                     "shard": shard.shard,
                     "start_index": shard.start,
                     "rows": shard.rows,
+                    "parameters": job["parameters"],
                 }
             )
         }
@@ -1030,7 +1045,7 @@ class _FolderLock:
     def __init__(self):
         self.folder: Path | None = None
         self.created = False
-        self.fresh = False
+        self.fresh = False  # set by generate once it knows the folder holds no dataset
         self.stale: dict[str, Any] | None = None
         self._lock = None
 
@@ -1068,7 +1083,6 @@ class _FolderLock:
                 "finish or use another folder"
             ) from None
         self._lock = lock
-        self.fresh = not (folder / MANIFEST_NAME).exists()
         if previous and previous.get("pid") != os.getpid():
             self.stale = previous  # a lock file left by a run that died holding it
 
@@ -1351,6 +1365,7 @@ def _generate(
                 f"run): {'; '.join(diffs)}; use a new folder"
             )
         listed = {s["file"]: s for s in old["shards"]}
+        _, pq = _pa()
         for s in plan:
             entry = listed.get(s.file)
             if (
@@ -1358,6 +1373,11 @@ def _generate(
                 and entry.get("rows") == s.rows
                 and _sha256_file(out / s.file) == entry["sha256"]
             ):
+                # The manifest's checksum matches: the file is the one it lists. Its embedded
+                # parameters must be this run's too, or the manifest was edited.
+                problems = _embedded_problems(pq.ParquetFile(out / s.file), s, params)
+                if problems:
+                    raise ValueError(f"{out}: {problems[0]}; use a new folder")
                 done[s.file] = entry
     else:
         # Without a manifest the folder must hold nothing of a dataset (nor a card to overwrite).
@@ -1376,6 +1396,7 @@ def _generate(
                 f"{out}: holds {strays[0]}{', ...' if len(strays) > 1 else ''} but no "
                 f"{MANIFEST_NAME}; use a new folder"
             )
+        lock.fresh = True  # the folder holds no dataset: what this run writes, it may remove
     (out / DATA_DIR).mkdir(exist_ok=True)
     for folder in (out, out / DATA_DIR):  # temporary files of a killed run
         for p in folder.iterdir():
@@ -1399,6 +1420,7 @@ def _generate(
         "devices": devices,
         "kernel_path": _kernel_path,
         "motion": motion,
+        "parameters": params,
     }
     bar = _Progress(progress, sum(s.rows for s in plan), summary.instances_skipped)
 
@@ -1576,7 +1598,9 @@ def verify(path: str | os.PathLike) -> list[str]:
                 f"the parameters give {s.rows}"
             )
         try:
-            rows = pq.ParquetFile(path_s).metadata.num_rows
+            pf = pq.ParquetFile(path_s)
+            rows = pf.metadata.num_rows
+            problems += _embedded_problems(pf, s, p)
         except Exception as exc:  # noqa: BLE001 - any unreadable file is a problem to report
             problems.append(f"{s.file}: unreadable Parquet ({type(exc).__name__}: {exc})")
             rows = None
@@ -1604,7 +1628,45 @@ def verify(path: str | os.PathLike) -> list[str]:
         )
     if not (out / CARD_NAME).is_file():
         problems.append(f"{CARD_NAME}: missing dataset card; rerun the command to restore it")
+    elif (digest := _sha256_file(out / CARD_NAME)) != man["card_sha256"]:
+        problems.append(
+            f"{CARD_NAME}: checksum mismatch (sha256 {digest} != manifest {man['card_sha256']}); "
+            "rerun the command to restore it"
+        )
     return problems
+
+
+def _embedded_problems(pf, shard: _Shard, params: dict[str, Any]) -> list[str]:
+    """How a shard's embedded metadata and columns disagree with the manifest's parameters
+    (`pf` a `pyarrow.parquet.ParquetFile`); empty when they agree."""
+    sch = pf.schema_arrow
+    raw = (sch.metadata or {}).get(b"jaxretrieve")
+    try:
+        info = json.loads(raw) if raw is not None else None
+    except (ValueError, RecursionError):
+        info = None
+    if not isinstance(info, dict):
+        return [f"{shard.file}: no jaxretrieve metadata in the file"]
+    want = {
+        "format": DATASET_FORMAT,
+        "seed": params["seed"],
+        "n_objects": shard.n_objects,
+        "shard": shard.shard,
+        "start_index": shard.start,
+        "rows": shard.rows,
+        "parameters": params,
+    }
+    diffs = _diff(info, want)
+    names = schema([tuple(r) for r in params["runs"]], params.get("motion", "none")).names
+    if sch.names != names:
+        diffs.append(f"columns {len(sch.names)} != {len(names)} of the manifest's runs")
+    if not diffs:
+        return []
+    more = f" (and {len(diffs) - 3} more)" if len(diffs) > 3 else ""
+    return [
+        f"{shard.file}: the file's embedded metadata disagrees with the manifest (file != "
+        f"manifest): {'; '.join(diffs[:3])}{more}"
+    ]
 
 
 def _checked(path) -> tuple[Path, dict]:

@@ -69,7 +69,7 @@ def local150(tmp_path_factory) -> Path:
 
 def test_schema_round_trip(ref):
     man = json.loads((ref / "manifest.json").read_text())
-    assert man["format"] == ds.DATASET_FORMAT == "jaxretrieve.dataset/2"
+    assert man["format"] == ds.DATASET_FORMAT == "jaxretrieve.dataset/3"
     assert man["complete"] is True and man["jaxretrieve_version"] == jr.__version__
     p = man["parameters"]
     assert (p["n_objects"], p["count"], p["seed"], p["shard_size"]) == ([N], COUNT, 0, 100)
@@ -488,6 +488,45 @@ def test_malformed_manifest_is_one_line_in_verify_and_resume(ref, tmp_path, caps
     err = capsys.readouterr().err
     assert len(err.splitlines()) == 1 and needle in err, err
     assert files_of(d) == before
+
+
+def test_tampered_manifest_or_card_fails_verify_and_resume(ref, tmp_path, capsys):
+    argv = ["generate", "--n-objects", str(N), "--count", str(COUNT), "--shard-size", "100"]
+    argv += ["--no-progress"]
+    # parameters.seed edited (the shard checksums still match): verify fails, resume refuses.
+    d = _edit_manifest(ref, tmp_path / "seed", lambda m: m["parameters"].update(seed=7))
+    problems = ds.verify(d)
+    assert len(problems) == 3 and all("seed 0 != 7" in p for p in problems), problems
+    assert "embedded metadata disagrees with the manifest" in problems[0]
+    assert main(["dataset", "verify", str(d)]) == 1
+    assert "seed 0 != 7" in capsys.readouterr().out
+    before = files_of(d)
+    rc = main([*argv, "--case", "I", "II", "--seed", "7", "--out", str(d)])
+    err = capsys.readouterr().err
+    assert rc == 2 and len(err.splitlines()) == 1 and "seed 0 != 7" in err, err
+    assert files_of(d) == before
+    with pytest.raises(ValueError, match="does not verify"):
+        ds.load(d)
+    # cases edited: the runs' columns and embedded parameters disagree.
+    d = _edit_manifest(
+        ref,
+        tmp_path / "cases",
+        lambda m: m["parameters"].update(cases=["I"], runs=[["proposed", "I"]]),
+    )
+    problems = ds.verify(d)
+    assert problems and all("cases ['I', 'II'] != ['I']" in p for p in problems), problems
+    assert any("columns" in p for p in problems)
+    assert main([*argv, "--case", "I", "--out", str(d)]) == 2
+    assert "cases" in capsys.readouterr().err
+    # The card edited: its checksum in the manifest catches it; a rerun restores it.
+    d = tmp_path / "card"
+    shutil.copytree(ref, d)
+    (d / "README.md").write_text((d / "README.md").read_text().replace("seed 0", "seed 7"))
+    (problem,) = ds.verify(d)
+    assert problem.startswith("README.md: checksum mismatch"), problem
+    assert main([*argv, "--case", "I", "II", "--out", str(d)]) == 0
+    assert ds.verify(d) == []
+    assert_same_bytes(d, ref)
 
 
 def test_write_error_names_the_shard_and_keeps_finished_ones(tmp_path, monkeypatch, capsys):
