@@ -60,6 +60,18 @@ class BatchPlanResult:
     revealed_at: jax.Array
     step_flags: jax.Array
 
+    def __repr__(self) -> str:
+        b, m = self.executed.shape
+        if isinstance(self.success, jax.core.Tracer):  # inside jit / vmap: shapes only
+            return f"BatchPlanResult(B={b}, M={m}, traced)"
+        ok = np.asarray(self.success)
+        k = np.asarray(self.n_executed)[ok]
+        rel = f", #relocated over successes mean {k.mean():.2f}, max {k.max()}" if k.size else ""
+        return (
+            f"BatchPlanResult(B={b}, M={m}: {int(ok.sum())} / {b} retrieved "
+            f"({100 * ok.mean():.1f}%){rel}, {int(np.asarray(self.n_replans).sum())} replans)"
+        )
+
     def executed_lists(self) -> list[list[int]]:
         ex, n = np.asarray(self.executed), np.asarray(self.n_executed)
         return [ex[i, : n[i]].tolist() for i in range(ex.shape[0])]

@@ -158,6 +158,19 @@ class PlanResult:
     def n_relocated(self) -> int:
         return len(self.executed)
 
+    def __repr__(self) -> str:
+        def short(xs) -> str:
+            xs = [int(x) for x in xs]
+            return str(xs) if len(xs) <= 8 else f"[{', '.join(map(str, xs[:8]))}, ...]"
+
+        outcome = "success" if self.success else f"failed ({self.reason or 'no reason'})"
+        return (
+            f"PlanResult({self.planner}, Case {self.case}, replan {self.replan}: {outcome}, "
+            f"{self.n_relocated} relocated {short(self.executed)}, initial plan "
+            f"{short(self.initial_plan)}, {len(self.events)} events, "
+            f"{self.planning_time_s:.3g} s)"
+        )
+
 
 @dataclasses.dataclass
 class WorldState:

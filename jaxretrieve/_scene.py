@@ -266,6 +266,21 @@ class SceneBatch:
         """(B,) number of valid objects per scene (host numpy)."""
         return np.asarray(self.valid).sum(axis=1)
 
+    def __repr__(self) -> str:
+        b, m = (int(d) for d in self.valid.shape[:2]) if self.valid.ndim == 2 else (0, 0)
+        head = f"SceneBatch(B={b}, M={m}"
+        if isinstance(self.valid, jax.core.Tracer) or self.valid.ndim != 2 or b == 0:
+            return head + ")"
+        n = self.n_objects()
+        shelves = np.unique(np.asarray(self.shelf_size), axis=0)
+        shelf = (
+            " x ".join(f"{v:g}" for v in shelves[0]) + " m"
+            if len(shelves) == 1
+            else f"{len(shelves)} sizes"
+        )
+        objs = f"{n.min()}" if n.min() == n.max() else f"{n.min()}-{n.max()}"
+        return f"{head}: {objs} objects per scene, shelf {shelf}, {self.xy.dtype})"
+
     def __len__(self) -> int:
         return self.batch_size
 

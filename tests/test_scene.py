@@ -678,3 +678,34 @@ def test_getitem():
     sc = b.scene(3)
     assert sc.n_objects == 12 and sc.target == int(n["target"][3])
     np.testing.assert_array_equal(sc.xy, n["xy"][3].astype(np.float64))
+
+
+def test_results_print_as_short_summaries():
+    """SceneBatch, PlanResult and BatchPlanResult reprs: short, with the key facts."""
+    from jaxretrieve import BatchPlanResult, Event, PlanResult
+
+    one_scene = Scene.create(
+        [[0.1 + 0.07 * i, 0.1] for i in range(12)], [0.03] * 12, [0.06] * 12, 0
+    )
+    batch = SceneBatch.from_scenes([one_scene] * 64, max_objects=14)
+    text = repr(batch)
+    assert len(text) < 120 and "B=64, M=14" in text and "12 objects" in text, text
+    assert "0.9 x 0.45 x 0.45 m" in text
+    b, m = 1000, 20
+    ex = np.full((b, m), -1, np.int32)
+    ex[:, :3] = [4, 9, 2]
+    success = np.arange(b) % 8 != 0  # 875 of 1000
+    n_exec = np.full(b, 3, np.int32)
+    z = np.zeros(b, np.int32)
+    res = BatchPlanResult(ex, n_exec, success, ex, n_exec, z, z + 1, ex, ex * 0)
+    assert len(repr(res)) > 0 and len(repr(dataclasses.asdict(res))) > 2000  # the old repr
+    text = repr(res)
+    assert len(text) < 160 and "875 / 1000 retrieved (87.5%)" in text and "B=1000" in text, text
+    assert "mean 3.00" in text and "1000 replans" in text, text
+    one = PlanResult("proposed", "II", "always", False, list(range(30)), [3, 1], [], 0.5, "stuck")
+    one.events = [Event("removed", (k,)) for k in range(30)]
+    text = repr(one)
+    assert len(text) < 200 and "proposed, Case II" in text and "failed (stuck)" in text, text
+    assert "30 relocated [0, 1, 2, 3, 4, 5, 6, 7, ...]" in text and "30 events" in text, text
+    # Traced (inside jit): shapes only, no host transfer.
+    assert jax.jit(lambda b: (repr(b), b)[1])(batch) is not None
