@@ -16,6 +16,10 @@ from pathlib import Path
 import numpy as np
 
 EXIT_USAGE = 2
+PLAN_FORMAT = "jaxretrieve.plan/2"
+"""`plan --json` rows (docs/cli.md): `reachable`, `relocations`, `n_relocated` describe the
+initial RelocPath (Alg. 2 on the initial T-graph); `executed`, `n_executed`, `success`, `reason`
+the run of the chosen planner (`PlanResult`)."""
 
 
 class CliError(Exception):
@@ -220,7 +224,7 @@ def _plan_rows(batch, adjacency, result, edge_rule: str, case: str, motion: str)
         a[:n, n] = adj[i, :n, m]
         iu, ju = np.nonzero(np.triu(a, 1))
         yield {
-            "format": "jaxretrieve.plan/1",
+            "format": PLAN_FORMAT,
             "scene": i,
             "case": case,
             "motion": motion,
@@ -229,9 +233,9 @@ def _plan_rows(batch, adjacency, result, edge_rule: str, case: str, motion: str)
             "robot_node": n,
             "edges": [[int(x), int(y)] for x, y in zip(iu, ju, strict=True)],
             "accessible": [int(x) for x in np.flatnonzero(a[n, :n])],
+            "reachable": bool(len(seqs[i]) > 0),
             "relocations": [int(x) for x in seqs[i]],
             "n_relocated": len(seqs[i]),
-            "success": bool(len(seqs[i]) > 0),
         }
 
 
@@ -267,6 +271,7 @@ def _cmd_plan(args) -> None:
     rows = _plan_rows(batch, adjacency, result, args.edge_rule, args.case, args.motion)
     if args.motion == "ompl":
         from .motion._tamp import instance_seed, plan_with_motion, trajectory_to_json
+    retrieved = 0
     for i, row in enumerate(rows):
         if args.motion == "ompl":
             motion_seed = instance_seed(args.motion_seed, row["n_objects"], i)
@@ -280,10 +285,10 @@ def _cmd_plan(args) -> None:
             {
                 "planner": args.planner,
                 "replan": args.replan,
-                "executed": run.executed,
+                "executed": [int(x) for x in run.executed],
                 "n_executed": run.n_relocated,
-                "executed_success": run.success,
-                "failure_reason": run.reason,
+                "success": bool(run.success),
+                "reason": run.reason,
                 "events": [e.to_json() for e in run.events],
             }
         )
@@ -297,6 +302,12 @@ def _cmd_plan(args) -> None:
                 f"relocate: {seq}; executed ({args.planner}, case {args.case}): {ex} "
                 f"{'success' if run.success else 'FAILED: ' + run.reason}\n"
             )
+        retrieved += bool(run.success)
+    print(
+        f"jaxretrieve: {retrieved} / {batch.batch_size} retrieved ({args.planner}, case "
+        f"{args.case}, replan {args.replan}, motion {args.motion})",
+        file=sys.stderr,
+    )
 
 
 class _RichBar:

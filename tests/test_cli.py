@@ -247,7 +247,7 @@ def test_subprocess_errors_are_one_line(tmp_path, argv, needle):
 
 
 def _check_plan_row(row: dict, i: int, target: int, n: int = 12) -> None:
-    assert row["format"] == "jaxretrieve.plan/1"
+    assert row["format"] == "jaxretrieve.plan/2"
     assert row["scene"] == i
     assert row["n_objects"] == n and row["robot_node"] == n
     assert row["case"] == "I" and row["motion"] == "none"
@@ -262,8 +262,13 @@ def _check_plan_row(row: dict, i: int, target: int, n: int = 12) -> None:
     assert row["accessible"] == sorted(j for j in range(n) if (j, n) in es)
     rel = row["relocations"]
     assert row["n_relocated"] == len(rel)
-    assert row["success"] == (len(rel) > 0)
-    if row["success"]:
+    assert row["reachable"] == (len(rel) > 0)
+    assert "executed_success" not in row and "failure_reason" not in row
+    ex = row["executed"]
+    assert row["n_executed"] == len(ex)
+    assert row["success"] == (bool(ex) and ex[-1] == target)
+    assert (row["reason"] == "") == row["success"]
+    if row["reachable"]:
         assert rel[-1] == target
         assert rel[0] in row["accessible"]
         assert len(set(rel)) == len(rel) and all(0 <= k < n for k in rel)
@@ -287,7 +292,9 @@ def test_plan_json_lines(scene_file, capsys, rule):
         want = [[int(a), int(b)] for a, b in zip(*np.nonzero(np.triu(adj[i], 1)), strict=True)]
         assert row["edges"] == want, f"scene {i}: edges differ from tgraph"
     if rule == "vfh":
-        assert any(r["success"] for r in rows)
+        assert any(r["reachable"] for r in rows)
+    n_ok = sum(r["success"] for r in rows)
+    assert err.splitlines()[-1].startswith(f"jaxretrieve: {n_ok} / 10 retrieved (proposed"), err
 
 
 def test_plan_text_output(scene_file, capsys):
@@ -309,7 +316,9 @@ def test_plan_single_json_scene(tmp_path, capsys):
     row = json.loads(line)
     _check_plan_row(row, 0, target=1, n=2)
     # Two well separated objects, both in front of the robot: the target is reachable directly.
-    assert row["success"] and row["relocations"][-1] == 1
+    assert row["reachable"] and row["relocations"] == [1]
+    assert row["success"] and row["executed"] == [1] and row["reason"] == ""
+    assert err == "jaxretrieve: 1 / 1 retrieved (proposed, case I, replan always, motion none)\n"
 
 
 def test_demo_runs(capsys):
@@ -335,7 +344,7 @@ def test_plan_cases_and_planners(scene_file, capsys, case, planner):
         assert (row["planner"], row["case"], row["replan"]) == (planner, case, "always")
         ex = row["executed"]
         assert row["n_executed"] == len(ex) and len(set(ex)) == len(ex)
-        assert row["executed_success"] == (bool(ex) and ex[-1] == s.target)
+        assert row["success"] == (bool(ex) and ex[-1] == s.target)
         removed = [e["objects"][0] for e in row["events"] if e["kind"] == "removed"]
         assert removed == ex
         kinds = {e["kind"] for e in row["events"]}
@@ -346,7 +355,7 @@ def test_plan_on_change_follows_the_initial_path(scene_file, capsys):
     rc, out, err = run_main(capsys, "plan", scene_file, "--json", "--replan", "on_change")
     assert rc == 0, err
     for row in (json.loads(x) for x in out.splitlines()):
-        if row["executed_success"]:
+        if row["success"]:
             assert row["executed"] == row["relocations"]
 
 
