@@ -58,7 +58,6 @@ import os
 import re
 import socket
 import sys
-import tempfile
 import time
 from collections.abc import Callable, Sequence
 from functools import partial
@@ -72,7 +71,7 @@ from jax.sharding import PartitionSpec
 
 from . import _sharding
 from ._batched import REPLANNED, SEARCHED, default_slots, plan_batch
-from ._io import atomic_write_text
+from ._io import atomic_write, atomic_write_text, path_problem
 from ._planners import (
     CASES,
     PLANNERS,
@@ -440,6 +439,9 @@ def _write_manifest(out_dir: Path, manifest: dict) -> None:
 
 def _read_manifest(out_dir: Path) -> dict[str, Any]:
     path = out_dir / MANIFEST_NAME
+    problem = path_problem(path, "file")
+    if problem is not None and not problem.endswith("no such file"):
+        raise ValueError(problem)  # a FIFO would block the read, a loop would say "no such file"
     try:
         text = path.read_text(encoding="utf-8")
     except FileNotFoundError:
@@ -867,36 +869,9 @@ def _compute_shard_task(job: dict[str, Any], shard: _Shard) -> tuple[bytes, dict
 
 
 def _write_shard(out_dir: Path, name: str, data: bytes) -> None:
-    """`name` (relative to DIR) via a hidden temp file in its folder, fsync, rename, fsync the
-    folder; the temp file is removed on failure."""
-    path = out_dir / name
-    folder = path.parent
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=folder)
-    try:
-        umask = os.umask(0)
-        os.umask(umask)
-        os.fchmod(fd, 0o666 & ~umask)
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-        try:
-            dfd = os.open(folder, os.O_RDONLY)
-        except OSError:
-            return
-        try:
-            os.fsync(dfd)
-        except OSError:
-            pass
-        finally:
-            os.close(dfd)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except OSError:
-            pass
-        raise
+    """`name` (relative to DIR) atomically (`_io.atomic_write`: hidden temp file in its folder,
+    fsync, rename, fsync the folder; the temp file is removed on failure)."""
+    atomic_write(out_dir / name, lambda f: f.write(data))
 
 
 # ----------------------------------------------------------------------------------------------
@@ -1338,8 +1313,8 @@ def _generate(
     )
 
     out = Path(out_dir)
-    if out.exists() and not out.is_dir():
-        raise ValueError(f"{out}: exists and is not a folder")
+    if os.path.lexists(out) and (problem := path_problem(out, "folder")) is not None:
+        raise ValueError(problem)
     created = not out.exists()
     out.mkdir(parents=True, exist_ok=True)
     lock.acquire(out, created)  # before anything in the folder is read, written or removed
@@ -1555,10 +1530,9 @@ def _run_ray(job, pending: list[_Shard], workers: int, finish, bar: _Progress) -
 
 def _open_dir(path: str | os.PathLike) -> tuple[Path, dict]:
     out = Path(path)
-    if not out.exists():
-        raise ValueError(f"{out}: no such folder")
-    if not out.is_dir():
-        raise ValueError(f"{out}: not a folder")
+    problem = path_problem(out, "folder")
+    if problem is not None:
+        raise ValueError(problem)
     return out, _read_manifest(out)
 
 

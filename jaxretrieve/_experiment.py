@@ -92,6 +92,15 @@ def run_task_level_experiment(
     progress=None,
 ) -> list[dict]:
     """Runs every (case, planner, replan, N) cell at task level; returns the JSON rows."""
+    for name, values in (
+        ("n_objects", n_objects),
+        ("cases", cases),
+        ("planners", planners),
+        ("replan", replan),
+    ):
+        values = list(values)
+        if len(set(values)) != len(values):
+            raise ValueError(f"{name}: repeated value in {values}")
     rows = []
     for n in n_objects:
         scenes = sample_scenes(seed, instances, n)

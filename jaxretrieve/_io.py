@@ -17,9 +17,11 @@ Writes are atomic: a temporary file in the same folder, fsync, then rename.
 
 from __future__ import annotations
 
+import errno
 import json
 import math
 import os
+import stat
 import tempfile
 from collections.abc import Iterable, Iterator
 from pathlib import Path
@@ -35,7 +37,10 @@ __all__ = [
     "scene_from_json",
     "scene_to_json",
     "write_scenes",
+    "atomic_write",
     "atomic_write_text",
+    "output_problem",
+    "path_problem",
 ]
 
 SCENE_FORMAT = "jaxretrieve.scene/1"
@@ -193,10 +198,11 @@ def read_scenes(path: str | os.PathLike) -> list[Scene]:
         ValueError: invalid JSON or an invalid scene, naming the file and line / index.
     """
     path = Path(path)
-    if path.is_dir():
-        raise ValueError(f"{path}: is a folder, not a scene file")
-    if not path.is_file():
-        raise FileNotFoundError(f"{path}: no such file")
+    problem = path_problem(path, "file")
+    if problem is not None:
+        if problem.endswith(": no such file"):
+            raise FileNotFoundError(problem)
+        raise ValueError(problem.replace("a regular file", "a scene file"))
     scenes = []
     for where, obj in _iter_json_objects(path):
         try:
@@ -208,18 +214,37 @@ def read_scenes(path: str | os.PathLike) -> list[Scene]:
     return scenes
 
 
-def atomic_write_text(path: str | os.PathLike, chunks: Iterable[str]) -> None:
-    """Writes text to `path` atomically (temp file in the same folder, fsync, rename)."""
-    path = Path(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent or ".")
+def _fsync_folder(folder: Path) -> None:
+    """fsync a folder (its entries: a rename into it survives a crash); no-op where unsupported."""
+    try:
+        fd = os.open(folder, os.O_RDONLY)
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    except OSError:
+        pass
+    finally:
+        os.close(fd)
+
+
+def atomic_write(path: str | os.PathLike, write, mode: str = "wb") -> Path:
+    """Writes a file atomically: `write(f)` fills a temporary file in the destination's folder,
+    which is fsynced, renamed over the destination, and the folder fsynced after the rename.
+
+    A symlink at `path` is followed: its target is written (the link stays). The temporary file
+    is removed on any failure, so the destination is either untouched or complete. Returns the
+    path written.
+    """
+    path = Path(os.path.realpath(path))
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:
         # mkstemp creates 0600; give the file the mode a plain open() would (0666 & ~umask).
         umask = os.umask(0)
         os.umask(umask)
         os.fchmod(fd, 0o666 & ~umask)
-        with os.fdopen(fd, "w", encoding="utf-8") as f:
-            for chunk in chunks:
-                f.write(chunk)
+        with os.fdopen(fd, mode, **({} if "b" in mode else {"encoding": "utf-8"})) as f:
+            write(f)
             f.flush()
             os.fsync(f.fileno())
         os.replace(tmp, path)
@@ -229,6 +254,65 @@ def atomic_write_text(path: str | os.PathLike, chunks: Iterable[str]) -> None:
         except FileNotFoundError:
             pass
         raise
+    _fsync_folder(path.parent)
+    return path
+
+
+def atomic_write_text(path: str | os.PathLike, chunks: Iterable[str]) -> None:
+    """Writes text to `path` atomically (`atomic_write`: temp file, fsync, rename, fsync)."""
+
+    def write(f):
+        for chunk in chunks:
+            f.write(chunk)
+
+    atomic_write(path, write, "w")
+
+
+def path_problem(path: str | os.PathLike, want: str = "file") -> str | None:
+    """Why `path` cannot be read as a regular file (`want` "file") or a folder ("folder"), in
+    words ("no such file", "a symlink loop", "a FIFO, not a regular file", ...); None if it can."""
+    path = Path(path)
+    try:
+        st = os.stat(path)
+    except FileNotFoundError:
+        if os.path.islink(path):
+            return f"{path}: a dangling symlink (to {os.readlink(path)})"
+        return f"{path}: no such {want}"
+    except OSError as exc:
+        if exc.errno == errno.ELOOP:
+            return f"{path}: a symlink loop"
+        return f"{path}: cannot be read ({exc.strerror})"
+    kinds = (
+        (stat.S_ISDIR, "a folder"),
+        (stat.S_ISREG, "a regular file"),
+        (stat.S_ISFIFO, "a FIFO (named pipe)"),
+        (stat.S_ISCHR, "a character device"),
+        (stat.S_ISBLK, "a block device"),
+        (stat.S_ISSOCK, "a socket"),
+    )
+    what = next((name for test, name in kinds if test(st.st_mode)), "not a regular file")
+    wanted = "a folder" if want == "folder" else "a regular file"
+    if what != wanted:
+        return f"{path}: {what}, not {wanted}"
+    return None
+
+
+def output_problem(path: str | os.PathLike) -> str | None:
+    """Why a file cannot be written at `path` (checked before the work that produces it): the
+    folder is missing or not writable, or `path` exists and is not a regular file (a FIFO,
+    /dev/null, a folder: the atomic rename would replace it). None if it can be written."""
+    path = Path(path)
+    real = Path(os.path.realpath(path))
+    if os.path.lexists(path) or os.path.lexists(real):
+        problem = path_problem(path, "file")
+        if problem is not None and not problem.endswith(": no such file"):
+            return problem
+    folder = real.parent
+    if not folder.is_dir():
+        return f"{path}: folder {folder} does not exist"
+    if not os.access(folder, os.W_OK | os.X_OK):
+        return f"{path}: folder {folder} is not writable"
+    return None
 
 
 def write_scenes(

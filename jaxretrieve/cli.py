@@ -202,12 +202,32 @@ def _cmd_sample(args) -> None:
         raise CliError(f"--out: expected a .jsonl or .json path, got {out}")
     if out.suffix == ".json" and args.count != 1:
         raise CliError("--out: a .json file holds one scene; use .jsonl for --count > 1")
-    if not out.parent.exists():
-        raise CliError(f"--out: folder {out.parent} does not exist")
+    _check_output("--out", out)
     batch = sample_scenes(args.seed, args.count, args.n_objects, start_index=args.start_index)
     metas = [{"seed": args.seed, "index": args.start_index + i} for i in range(batch.batch_size)]
     n = write_scenes(out, batch, meta=metas)
     print(f"wrote {n} scenes (N={args.n_objects}, seed={args.seed}) to {out}", file=sys.stderr)
+
+
+def _check_output(flag: str, path) -> None:
+    """An output file can be written (checked before the work that produces it)."""
+    from ._io import output_problem
+
+    problem = output_problem(path)
+    if problem is not None:
+        raise CliError(f"{flag}: {problem}")
+
+
+def _check_unique(args) -> None:
+    """Options taking several values take each once (a repeat would duplicate rows)."""
+    for name, value in vars(args).items():
+        if isinstance(value, list):
+            seen = set()
+            for v in value:
+                if v in seen:
+                    flag = "--" + name.replace("_", "-")
+                    raise CliError(f"{flag}: {v!r} is given twice")
+                seen.add(v)
 
 
 def _plan_rows(batch, adjacency, result, edge_rule: str, case: str, motion: str):
@@ -360,6 +380,8 @@ def _cmd_experiment(args) -> None:
     from ._experiment import EXPERIMENT_FORMAT, format_table, run_task_level_experiment
 
     _check_fit(args.n_objects)
+    if args.json_path:
+        _check_output("--json", args.json_path)
 
     base = _planner_settings(args)
 
@@ -476,6 +498,20 @@ def _cmd_generate(args) -> None:
         )
     except ImportError as exc:
         raise CliError(str(exc)) from None
+    # A resumed folder may still hold something that fails verify (e.g. a stray file in data/).
+    from ._dataset import verify
+
+    problems = verify(args.out)
+    if problems:
+        for problem in problems:
+            print(f"{args.out}: {problem}", file=sys.stderr)
+        print(
+            f"jaxretrieve: {args.out}: the shards are written but the folder does not verify "
+            f"({len(problems)} problem(s) above)",
+            file=sys.stderr,
+        )
+        return 1
+    return 0
 
 
 def _cmd_dataset(args) -> int:
@@ -534,6 +570,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = _build_parser()
     try:
         args = parser.parse_args(argv)
+        _check_unique(args)
         rc = {
             "sample": _cmd_sample,
             "plan": _cmd_plan,

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -469,3 +470,56 @@ def test_sizes_past_the_limits_as_a_user_runs_them(tmp_path):
         )
         assert proc.returncode == 2 and "Traceback" not in proc.stderr, (argv, proc.stderr)
         assert needle in proc.stderr and len(proc.stderr.splitlines()) == 1, proc.stderr
+
+
+# ----------------------------------------------------------------------------------------------
+# Failures caught before the work, right messages for odd paths (issue 12, item 6)
+# ----------------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    "argv, needle",
+    [
+        (["experiment", "--task-level", "--json", "{tmp}/missing/x.json"], "does not exist"),
+        (["experiment", "--task-level", "--json", "/dev/null"], "a character device"),
+        (["experiment", "--task-level", "--json", "{tmp}"], "a folder, not a regular file"),
+        (["experiment", "--task-level", "--n-objects", "12", "12"], "--n-objects: 12 is given"),
+        (["experiment", "--task-level", "--cases", "I", "I"], "--cases: 'I' is given twice"),
+        (["experiment", "--task-level", "--planners", "vfh", "vfh"], "--planners: 'vfh'"),
+        (["experiment", "--task-level", "--replan", "always", "always"], "--replan: 'always'"),
+        (["demo", "--n-objects", "12", "12"], "--n-objects: 12 is given twice"),
+        (["generate", "--case", "I", "I", "--out", "{tmp}/g"], "--case: 'I' is given twice"),
+        (["generate", "--planner", "vfh", "vfh", "--out", "{tmp}/g"], "--planner: 'vfh'"),
+        (["sample", "--out", "{tmp}/loop.jsonl"], "a symlink loop"),
+        (["plan", "{tmp}/fifo.jsonl"], "a FIFO (named pipe), not a scene file"),
+        (["plan", "/dev/null"], "a character device, not a scene file"),
+        (["plan", "{tmp}/loop.jsonl"], "a symlink loop"),
+        (["plan", "{tmp}/dangling.jsonl"], "a dangling symlink"),
+        (["dataset", "verify", "{tmp}/loop.jsonl"], "a symlink loop"),
+        (["dataset", "verify", "{tmp}/fifo.jsonl"], "a FIFO (named pipe), not a folder"),
+        (["generate", "--out", "{tmp}/fifo.jsonl"], "a FIFO (named pipe), not a folder"),
+    ],
+)
+def test_checked_before_the_work(tmp_path, capsys, argv, needle):
+    os.mkfifo(tmp_path / "fifo.jsonl")
+    os.symlink(tmp_path / "loop.jsonl", tmp_path / "loop.jsonl")
+    os.symlink(tmp_path / "nowhere", tmp_path / "dangling.jsonl")
+    before = sorted(p.name for p in tmp_path.iterdir())
+    rc, out, err = run_main(capsys, *[a.replace("{tmp}", str(tmp_path)) for a in argv])
+    assert_one_line_error(rc, err, needle)
+    assert out == ""  # nothing ran
+    assert sorted(p.name for p in tmp_path.iterdir()) == before
+    assert Path("/dev/null").is_char_device()
+
+
+def test_out_through_a_symlink_writes_the_target(tmp_path, capsys):
+    (tmp_path / "real").mkdir()
+    target = tmp_path / "real" / "s.jsonl"
+    target.write_text("old\n")
+    link = tmp_path / "link.jsonl"
+    link.symlink_to(target)
+    rc, _, err = run_main(capsys, "sample", "--n-objects", 12, "--count", 10, "--out", link)
+    assert rc == 0, err
+    assert link.is_symlink() and os.readlink(link) == str(target)
+    assert len(target.read_text().splitlines()) == 10
+    assert sorted(p.name for p in (tmp_path / "real").iterdir()) == ["s.jsonl"]

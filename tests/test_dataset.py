@@ -529,6 +529,18 @@ def test_tampered_manifest_or_card_fails_verify_and_resume(ref, tmp_path, capsys
     assert_same_bytes(d, ref)
 
 
+def test_resume_of_a_folder_that_still_fails_verify_exits_1(ref, tmp_path, capsys):
+    d = tmp_path / "stray"
+    shutil.copytree(ref, d)
+    (d / "data" / "notes.txt").write_text("readers of data/ would read this")
+    argv = ["generate", "--n-objects", str(N), "--count", str(COUNT), "--shard-size", "100"]
+    assert main([*argv, "--case", "I", "II", "--no-progress", "--out", str(d)]) == 1
+    err = capsys.readouterr().err
+    assert "data/notes.txt: unexpected file" in err and "does not verify" in err, err
+    (d / "data" / "notes.txt").unlink()
+    assert main([*argv, "--case", "I", "II", "--no-progress", "--out", str(d)]) == 0
+
+
 def test_write_error_names_the_shard_and_keeps_finished_ones(tmp_path, monkeypatch, capsys):
     out, fresh = tmp_path / "full", tmp_path / "fresh"
     real = dsmod._write_shard

@@ -473,3 +473,35 @@ def test_written_file_has_umask_permissions(tmp_path, batch):
     want = stat.S_IMODE(plain.stat().st_mode)
     assert want == 0o666 & ~umask
     assert stat.S_IMODE(path.stat().st_mode) == want, oct(stat.S_IMODE(path.stat().st_mode))
+
+
+def test_atomic_write_fsyncs_the_folder_after_the_rename(tmp_path, monkeypatch, batch):
+    """One atomic writer (scene files, manifests, cards, shards): fsync the file, rename, then
+    fsync the folder, so that the rename itself survives a crash."""
+    from jaxretrieve import _dataset, _io
+
+    log = []
+    real_fsync, real_replace = os.fsync, os.replace
+
+    def fsync(fd):
+        st = os.fstat(fd)
+        log.append(("fsync-dir" if stat.S_ISDIR(st.st_mode) else "fsync-file", st.st_ino))
+        real_fsync(fd)
+
+    def replace(src, dst):
+        log.append(("replace", os.path.basename(dst)))
+        real_replace(src, dst)
+
+    monkeypatch.setattr(os, "fsync", fsync)
+    monkeypatch.setattr(os, "replace", replace)
+    folder = tmp_path / "d"
+    folder.mkdir()
+    write_scenes(folder / "s.jsonl", batch)
+    _dataset._write_shard(folder, "x.parquet", b"bytes")
+    _io.atomic_write_text(folder / "m.json", ["{}"])
+    ino = folder.stat().st_ino
+    kinds = [(k, v if k == "replace" else v == ino) for k, v in log]
+    for name in ("s.jsonl", "x.parquet", "m.json"):
+        i = kinds.index(("replace", name))
+        assert kinds[i - 1] == ("fsync-file", False) and kinds[i + 1] == ("fsync-dir", True), log
+    assert (folder / "x.parquet").read_bytes() == b"bytes"
