@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+import textwrap
 import time
 from collections.abc import Sequence
 from pathlib import Path
@@ -84,21 +85,132 @@ def _seed(text: str) -> int:
     return v
 
 
+class _Formatter(argparse.ArgumentDefaultsHelpFormatter, argparse.RawDescriptionHelpFormatter):
+    """Shows every option's default; keeps the descriptions' and examples' line breaks."""
+
+
+_GEOMETRY_HELP = {
+    "edge_rule": "T-graph edge rule: 'vfh' (the paper's VFH+ cone) or 'swept' (exact swept "
+    "corridor)",
+    "robot_size": "robot hand width r_r in metres (T-graph corridors)",
+    "safety_margin": "safety margin r_s in metres added to the corridors",
+    "volume_metric": "occlusion volume of Alg. 4: 'voxel' (exact voxel count) or 'authors' "
+    "(the authors' code's approximation)",
+}
+
+
+def _geometry(parser, volume: bool = True) -> None:
+    parser.add_argument(
+        "--edge-rule", default="vfh", choices=["vfh", "swept"], help=_GEOMETRY_HELP["edge_rule"]
+    )
+    parser.add_argument(
+        "--robot-size", type=_nonneg_float, default=0.035, help=_GEOMETRY_HELP["robot_size"]
+    )
+    parser.add_argument(
+        "--safety-margin",
+        type=_nonneg_float,
+        default=0.002,
+        help=_GEOMETRY_HELP["safety_margin"],
+    )
+    if volume:
+        parser.add_argument(
+            "--volume-metric",
+            default="voxel",
+            choices=["voxel", "authors"],
+            help=_GEOMETRY_HELP["volume_metric"],
+        )
+
+
+_CACHE_HELP = (
+    "do not use JAX's persistent compilation cache ($XDG_CACHE_HOME/jaxretrieve/jax, default "
+    "~/.cache/jaxretrieve/jax); the environment variable JAXRETRIEVE_NO_COMPILE_CACHE=1 does "
+    "the same"
+)
+
+
+def _add(sub, name: str, summary: str, description: str, example: str, cache: bool = True):
+    parser = sub.add_parser(
+        name,
+        help=summary,
+        description=textwrap.fill(description, 88, break_on_hyphens=False),
+        epilog="example:\n  " + example.replace("\n", "\n  "),
+        formatter_class=_Formatter,
+    )
+    if cache:  # also accepted after the command (SUPPRESS: keeps the top-level value)
+        parser.add_argument(
+            "--no-compile-cache", action="store_true", default=argparse.SUPPRESS, help=_CACHE_HELP
+        )
+    return parser
+
+
 def _build_parser() -> argparse.ArgumentParser:
-    p = _Parser(prog="jaxretrieve", description="Target retrieval planning (Nam et al. 2020).")
-    sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    from . import __version__
+    from ._scene import MAX_OBJECTS
 
-    s = sub.add_parser("sample", help="sample scenes of the paper's distribution to JSON lines")
-    s.add_argument("--n-objects", type=_n_objects, default=20)
-    s.add_argument("--count", type=_positive_int, default=1000)
-    s.add_argument("--seed", type=_seed, default=0)
-    s.add_argument("--start-index", type=int, default=0)
-    s.add_argument("--out", required=True, help="output file (.jsonl, or .json for one scene)")
+    p = _Parser(
+        prog="jaxretrieve",
+        description=textwrap.fill(
+            "Target retrieval from a cluttered shelf (Nam et al., ICRA 2020): sample "
+            "scenes, build T-graphs, plan with RelocPath and the baselines, run the paper's "
+            "experiment, generate datasets. `jaxretrieve COMMAND --help` describes a command.",
+            88,
+        ),
+        epilog="example:\n  jaxretrieve demo --count 100",
+        formatter_class=_Formatter,
+    )
+    p.add_argument("--version", action="version", version=f"jaxretrieve {__version__}")
+    p.add_argument("--no-compile-cache", action="store_true", help=_CACHE_HELP)
+    sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser, metavar="COMMAND")
+    n_help = f"objects per scene N, target included (at most {MAX_OBJECTS})"
 
-    pl = sub.add_parser("plan", help="T-graph and RelocPath for every scene of a file")
+    s = _add(
+        sub,
+        "sample",
+        "sample scenes of the paper's distribution to JSON lines",
+        "Samples scenes of the paper's distribution (N cylinders of 5-6 cm on a 0.9 x 0.45 m "
+        "shelf floor, one of them the target) and writes them as jaxretrieve.scene/1 JSON. "
+        "Scene k of a seed depends only on (seed, k), so files made in pieces with "
+        "--start-index agree with one made at once.",
+        "jaxretrieve sample --n-objects 20 --count 1000 --seed 0 --out scenes.jsonl",
+    )
+    s.add_argument("--n-objects", type=_n_objects, default=20, help=n_help)
+    s.add_argument("--count", type=_positive_int, default=1000, help="number of scenes")
+    s.add_argument("--seed", type=_seed, default=0, help="scene seed in [0, 2**32)")
+    s.add_argument(
+        "--start-index", type=int, default=0, help="global index of the first scene of the seed"
+    )
+    s.add_argument(
+        "--out",
+        required=True,
+        help="output file: .jsonl (one scene per line) or .json (one scene); required",
+    )
+
+    pl = _add(
+        sub,
+        "plan",
+        "T-graph and RelocPath for every scene of a file, then the chosen planner's run",
+        "For every scene of a .json or .jsonl file: the initial T-graph (Alg. 1) and its "
+        "RelocPath (Alg. 2), then a run of the chosen planner with the perception of the "
+        "case (task level, or with OMPL motion planning). Prints one line per scene, or with "
+        "--json one jaxretrieve.plan/2 object per scene (docs/cli.md), and a summary line "
+        "on stderr.",
+        "jaxretrieve sample --n-objects 12 --count 10 --out s.jsonl\n"
+        "jaxretrieve plan s.jsonl --case II --json > plans.jsonl",
+    )
     pl.add_argument("file", help="scene file (.json or .jsonl)")
-    pl.add_argument("--case", default="I", choices=["I", "II", "III"])
-    pl.add_argument("--motion", default="none", choices=["none", "ompl"])
+    pl.add_argument(
+        "--case",
+        default="I",
+        choices=["I", "II", "III"],
+        help="perception case: I all known, II target known, III target unknown",
+    )
+    pl.add_argument(
+        "--motion",
+        default="none",
+        choices=["none", "ompl"],
+        help="'none': every pick is feasible (task level); 'ompl': OMPL RRTConnect motion "
+        "planning per pick (needs mujoco, ompl and mink)",
+    )
     pl.add_argument(
         "--motion-seed",
         type=_seed,
@@ -107,35 +219,78 @@ def _build_parser() -> argparse.ArgumentParser:
         "instance_seed(S, N, i); for a file from `sample --seed S --start-index 0` this is the "
         "seed the experiment and datasets use",
     )
-    pl.add_argument("--planner", default="proposed", choices=["proposed", "distance", "vfh"])
-    pl.add_argument("--replan", default="always", choices=["always", "on_change"])
-    pl.add_argument("--volume-metric", default="voxel", choices=["voxel", "authors"])
-    pl.add_argument("--edge-rule", default="vfh", choices=["vfh", "swept"])
-    pl.add_argument("--robot-size", type=_nonneg_float, default=0.035)
-    pl.add_argument("--safety-margin", type=_nonneg_float, default=0.002)
-    pl.add_argument("--json", action="store_true", help="one JSON line per scene")
+    pl.add_argument(
+        "--planner",
+        default="proposed",
+        choices=["proposed", "distance", "vfh"],
+        help="the paper's planner or a baseline (the baselines run Cases I and II only)",
+    )
+    pl.add_argument(
+        "--replan",
+        default="always",
+        choices=["always", "on_change"],
+        help="proposed planner: replan after every pick, or only when the known scene changed",
+    )
+    _geometry(pl)
+    pl.add_argument("--json", action="store_true", help="one JSON line per scene on stdout")
 
-    e = sub.add_parser("experiment", help="the paper's experiment (Tables I-II) at task level")
-    e.add_argument("--task-level", action="store_true", help="motion always feasible (required)")
-    e.add_argument("--motion", default="none", choices=["none", "ompl"])
-    e.add_argument("--n-objects", type=_n_objects, nargs="+", default=[12, 16, 20])
-    e.add_argument("--instances", type=_positive_int, default=1000)
-    e.add_argument("--seed", type=_seed, default=0)
-    e.add_argument("--cases", nargs="+", default=["I", "II", "III"], choices=["I", "II", "III"])
+    e = _add(
+        sub,
+        "experiment",
+        "the paper's experiment (Tables I-II), at task level or with motion planning",
+        "Runs the paper's experiment: for every N, case, planner and replanning mode, "
+        "--instances scenes of the seed, and prints #relocated and success rates beside the "
+        "paper's. One of --task-level or --motion ompl is required: --task-level (every "
+        "pick feasible: the batched planners, seconds for thousands of scenes) or --motion "
+        "ompl (full task and motion planning with OMPL RRTConnect, about a second per scene "
+        "and run, over --workers processes; --task-level is then not given). --replan "
+        "defaults to both modes (always, on_change); the baselines always run 'always' "
+        "and Cases I-II only.",
+        "jaxretrieve experiment --task-level --n-objects 12 16 20 --instances 1000\n"
+        "jaxretrieve experiment --motion ompl --n-objects 12 --instances 20 --json tamp.json",
+    )
+    e.add_argument(
+        "--task-level",
+        action="store_true",
+        help="task level: motion always feasible (one of --task-level or --motion ompl is "
+        "required)",
+    )
+    e.add_argument(
+        "--motion",
+        default="none",
+        choices=["none", "ompl"],
+        help="'ompl': task and motion planning with OMPL (instead of --task-level)",
+    )
+    e.add_argument(
+        "--n-objects", type=_n_objects, nargs="+", default=[12, 16, 20], help=n_help + ", each"
+    )
+    e.add_argument("--instances", type=_positive_int, default=1000, help="scenes per cell")
+    e.add_argument("--seed", type=_seed, default=0, help="scene seed in [0, 2**32)")
+    e.add_argument(
+        "--cases",
+        nargs="+",
+        default=["I", "II", "III"],
+        choices=["I", "II", "III"],
+        help="perception cases",
+    )
     e.add_argument(
         "--planners",
         nargs="+",
         default=["proposed", "distance", "vfh"],
         choices=["proposed", "distance", "vfh"],
+        help="planners (the baselines skip Case III: they need the target's pose)",
     )
     e.add_argument(
-        "--replan", nargs="+", default=["always", "on_change"], choices=["always", "on_change"]
+        "--replan",
+        nargs="+",
+        default=["always", "on_change"],
+        choices=["always", "on_change"],
+        help="replanning modes of the proposed planner (both by default)",
     )
-    e.add_argument("--edge-rule", default="vfh", choices=["vfh", "swept"])
-    e.add_argument("--robot-size", type=_nonneg_float, default=0.035)
-    e.add_argument("--safety-margin", type=_nonneg_float, default=0.002)
-    e.add_argument("--volume-metric", default="voxel", choices=["voxel", "authors"])
-    e.add_argument("--json", dest="json_path", default=None, help="write the rows here")
+    _geometry(e)
+    e.add_argument(
+        "--json", dest="json_path", default=None, help="also write the rows to this JSON file"
+    )
     e.add_argument(
         "--workers",
         type=_positive_int,
@@ -143,21 +298,38 @@ def _build_parser() -> argparse.ArgumentParser:
         help="processes for --motion ompl (results do not depend on it)",
     )
 
-    g = sub.add_parser(
-        "generate", help="generate a dataset: DIR/data/*.parquet, DIR/manifest.json, DIR/README.md"
+    g = _add(
+        sub,
+        "generate",
+        "generate a dataset: DIR/data/*.parquet, DIR/manifest.json, DIR/README.md",
+        "Generates a dataset of retrieval problems: --count scenes per N with their initial "
+        "T-graph and every (planner, case) plan, as sharded Parquet with a manifest "
+        "(parameters, checksums) and a dataset card. Rerunning the same command resumes a "
+        "killed run (finished shards are kept); one run at a time may write a folder (a "
+        "lock). Files do not depend on --workers, --batch-size, --devices or --backend.",
+        "jaxretrieve generate --n-objects 12 16 20 --count 100000 --out ds/\n"
+        "jaxretrieve dataset verify ds/",
     )
-    g.add_argument("--n-objects", type=_n_objects, nargs="+", default=[20])
+    g.add_argument("--n-objects", type=_n_objects, nargs="+", default=[20], help=n_help + ", each")
     g.add_argument("--count", type=_positive_int, default=1000, help="scenes per N")
-    g.add_argument("--case", nargs="+", default=["I", "II", "III"], choices=["I", "II", "III"])
+    g.add_argument(
+        "--case",
+        nargs="+",
+        default=["I", "II", "III"],
+        choices=["I", "II", "III"],
+        help="perception cases planned per scene",
+    )
     g.add_argument(
         "--planner",
         nargs="+",
         default=["proposed"],
         choices=["proposed", "distance", "vfh"],
-        help="the baselines run Cases I and II only",
+        help="planners (the baselines run Cases I and II only)",
     )
-    g.add_argument("--seed", type=_seed, default=0)
-    g.add_argument("--out", required=True, help="dataset folder (created; a rerun resumes)")
+    g.add_argument("--seed", type=_seed, default=0, help="scene seed in [0, 2**32)")
+    g.add_argument(
+        "--out", required=True, help="dataset folder (created; a rerun resumes); required"
+    )
     g.add_argument("--shard-size", type=_positive_int, default=100000, help="scenes per shard")
     g.add_argument(
         "--batch-size",
@@ -172,25 +344,70 @@ def _build_parser() -> argparse.ArgumentParser:
         help="local devices (GPUs) each batch is sharded over; default: all (does not "
         "change the files)",
     )
-    g.add_argument("--workers", type=_positive_int, default=1, help="shards computed at once")
-    g.add_argument("--backend", default="local", choices=["local", "ray"])
-    g.add_argument("--motion", default="none", choices=["none", "ompl"])
-    g.add_argument("--replan", default="always", choices=["always", "on_change"])
-    g.add_argument("--edge-rule", default="vfh", choices=["vfh", "swept"])
-    g.add_argument("--robot-size", type=_nonneg_float, default=0.035)
-    g.add_argument("--safety-margin", type=_nonneg_float, default=0.002)
-    g.add_argument("--volume-metric", default="voxel", choices=["voxel", "authors"])
-    g.add_argument("--no-progress", action="store_true", help="no progress bar and no summary")
+    g.add_argument(
+        "--workers",
+        type=_positive_int,
+        default=1,
+        help="shards computed at once (processes, or Ray tasks)",
+    )
+    g.add_argument(
+        "--backend",
+        default="local",
+        choices=["local", "ray"],
+        help="'local': this machine's processes; 'ray': Ray tasks (RAY_ADDRESS, or a local Ray)",
+    )
+    g.add_argument(
+        "--motion",
+        default="none",
+        choices=["none", "ompl"],
+        help="'ompl': every run planned with OMPL motion planning, trajectories stored",
+    )
+    g.add_argument(
+        "--replan",
+        default="always",
+        choices=["always", "on_change"],
+        help="replanning mode of the proposed planner",
+    )
+    _geometry(g)
+    g.add_argument("--no-progress", action="store_true", help="no progress output and no summary")
 
-    ds = sub.add_parser("dataset", help="dataset tools (verify)")
-    dsub = ds.add_subparsers(dest="dataset_command", required=True, parser_class=_Parser)
-    dv = dsub.add_parser("verify", help="re-check a dataset's shards: files, row counts, sha256")
+    ds = _add(
+        sub,
+        "dataset",
+        "dataset tools (verify)",
+        "Tools for dataset folders made by `generate`.",
+        "jaxretrieve dataset verify ds/",
+        cache=False,
+    )
+    dsub = ds.add_subparsers(
+        dest="dataset_command", required=True, parser_class=_Parser, metavar="TOOL"
+    )
+    dv = _add(
+        dsub,
+        "verify",
+        "re-check a dataset: files, row counts, sha256, embedded parameters, card",
+        "Re-checks a dataset folder against its manifest: every shard present with its row "
+        "count and sha256, each shard's embedded parameters equal to the manifest's, the "
+        "card's sha256, no stray files under data/. Prints OK (exit 0) or the problems, one "
+        "per line (exit 1).",
+        "jaxretrieve dataset verify ds/",
+    )
     dv.add_argument("dir", help="dataset folder")
 
-    d = sub.add_parser("demo", help="sample, build T-graphs, plan, print a summary table")
+    d = _add(
+        sub,
+        "demo",
+        "sample, build T-graphs, plan, print a summary table",
+        "A quick look: samples --count scenes per N, builds their T-graphs with both edge "
+        "rules, runs RelocPath on the initial scene (Case I, task level) and prints "
+        "reachability, #relocated, accessible objects and T-graphs per second.",
+        "jaxretrieve demo --count 1000 --n-objects 12 16 20",
+    )
     d.add_argument("--count", type=_positive_int, default=1000, help="scenes per N")
-    d.add_argument("--n-objects", type=_n_objects, nargs="+", default=[12, 16, 20])
-    d.add_argument("--seed", type=_seed, default=0)
+    d.add_argument(
+        "--n-objects", type=_n_objects, nargs="+", default=[12, 16, 20], help=n_help + ", each"
+    )
+    d.add_argument("--seed", type=_seed, default=0, help="scene seed in [0, 2**32)")
     return p
 
 
@@ -589,6 +806,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("jaxretrieve: interrupted", file=sys.stderr)
         return 130
+    except SystemExit as exc:  # --help, --version
+        return exc.code if isinstance(exc.code, int) else 0
     return rc if isinstance(rc, int) else 0
 
 

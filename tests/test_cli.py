@@ -523,3 +523,46 @@ def test_out_through_a_symlink_writes_the_target(tmp_path, capsys):
     assert link.is_symlink() and os.readlink(link) == str(target)
     assert len(target.read_text().splitlines()) == 10
     assert sorted(p.name for p in (tmp_path / "real").iterdir()) == ["s.jsonl"]
+
+
+# ----------------------------------------------------------------------------------------------
+# Help (issue 12, item 8)
+# ----------------------------------------------------------------------------------------------
+
+
+def _subparsers(parser, path=("jaxretrieve",)):
+    import argparse
+
+    yield path, parser
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            for name, sub in action.choices.items():
+                yield from _subparsers(sub, (*path, name))
+
+
+def test_every_command_and_option_explains_itself(capsys):
+    import argparse
+
+    from jaxretrieve.cli import _build_parser
+
+    commands = list(_subparsers(_build_parser()))
+    assert {p[-1] for p, _ in commands} >= {"sample", "plan", "experiment", "generate", "demo"}
+    for path, parser in commands:
+        where = " ".join(path)
+        assert parser.description and len(parser.description) > 40, where
+        assert parser.epilog and parser.epilog.startswith("example:\n  jaxretrieve"), where
+        text = parser.format_help()
+        for action in parser._actions:
+            if isinstance(action, (argparse._HelpAction, argparse._SubParsersAction)):
+                continue
+            name = action.option_strings[-1] if action.option_strings else action.dest
+            assert action.help and len(action.help) > 10, f"{where} {name}: no help text"
+            shown = action.option_strings and action.default not in (None, argparse.SUPPRESS)
+            if shown and not isinstance(action, argparse._VersionAction):
+                assert f"(default: {action.default})" in " ".join(text.split()), (where, name)
+    rc, out, _ = run_main(capsys, "--version")
+    assert rc == 0 and out.strip() == f"jaxretrieve {jaxretrieve.__version__}"
+    rc, out, _ = run_main(capsys, "experiment", "--help")
+    flat = " ".join(out.split())
+    assert rc == 0 and "--replan defaults to both modes (always, on_change)" in flat
+    assert "One of --task-level or --motion ompl is required" in flat
