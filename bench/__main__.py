@@ -9,6 +9,8 @@ def main() -> int:
         "plan": "bench.plan",
         "scaling": "bench.scaling",
         "generate": "bench.generate",
+        "motion": "bench.motion",
+        "vfh_variants": "bench.vfh_variants",
     }
     if len(sys.argv) < 2 or sys.argv[1] not in names:
         print(f"usage: python -m bench {{{','.join(names)}}} [options]  (-h for options)")
