@@ -858,9 +858,13 @@ def _compute_shard(
     return data, {"kernel_s": kernel_s, "host_s": host_s, "serialize_s": time.perf_counter() - t3}
 
 
-def _worker_init() -> None:
+def _worker_init(parent_pid: int | None = None) -> None:
     # Several processes on one accelerator must not each preallocate most of its memory.
     os.environ.setdefault("XLA_PYTHON_CLIENT_PREALLOCATE", "false")
+    if parent_pid is not None:  # a process-pool worker: exit with its parent
+        from ._workers import watch_parent
+
+        watch_parent(parent_pid)
 
 
 def _compute_shard_task(job: dict[str, Any], shard: _Shard) -> tuple[bytes, dict]:
@@ -1451,7 +1455,10 @@ def _run_processes(job, pending: list[_Shard], workers: int, finish, bar: _Progr
 
     ctx = multiprocessing.get_context("spawn")  # JAX is not fork-safe
     with cf.ProcessPoolExecutor(
-        max_workers=min(workers, len(pending)), mp_context=ctx, initializer=_worker_init
+        max_workers=min(workers, len(pending)),
+        mp_context=ctx,
+        initializer=_worker_init,
+        initargs=(os.getpid(),),
     ) as pool:
         futures = {pool.submit(_compute_shard, job, s): s for s in pending}
         try:

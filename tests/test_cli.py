@@ -566,3 +566,53 @@ def test_every_command_and_option_explains_itself(capsys):
     flat = " ".join(out.split())
     assert rc == 0 and "--replan defaults to both modes (always, on_change)" in flat
     assert "One of --task-level or --motion ompl is required" in flat
+
+
+# ----------------------------------------------------------------------------------------------
+# Persistent compilation cache (issue 12, item 10)
+# ----------------------------------------------------------------------------------------------
+
+
+def test_cli_enables_the_compile_cache_unless_asked_not_to(tmp_path, capsys, monkeypatch):
+    import jax
+
+    assert jax.config.jax_compilation_cache_dir is None  # import jaxretrieve leaves it alone
+    calls = []
+    monkeypatch.setattr(jax.config, "update", lambda k, v: calls.append((k, v)))
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "cache"))
+    for name in ("JAX_COMPILATION_CACHE_DIR", "JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS"):
+        monkeypatch.setenv(name, "")  # restored (unset) after the test
+    want = str(tmp_path / "cache" / "jaxretrieve" / "jax")
+    missing = str(tmp_path / "nope.jsonl")  # plan fails after the set-up: nothing compiles
+    for env, argv in (
+        ("1", ["plan", missing]),
+        ("", ["--no-compile-cache", "plan", missing]),
+        ("", ["plan", "--no-compile-cache", missing]),
+    ):
+        monkeypatch.setenv("JAXRETRIEVE_NO_COMPILE_CACHE", env)
+        assert run_main(capsys, *argv)[0] == 2
+        assert calls == [] and not Path(want).exists(), argv
+    assert run_main(capsys, "plan", missing)[0] == 2
+    assert ("jax_compilation_cache_dir", want) in calls
+    assert ("jax_persistent_cache_min_compile_time_secs", 0.2) in calls
+    assert os.environ["JAX_COMPILATION_CACHE_DIR"] == want  # for the worker processes
+    assert Path(want).is_dir()
+
+
+def test_bench_entry_point_runs_every_benchmark():
+    """`python -m bench NAME` knows every bench module with a main() (README runs them)."""
+    import ast
+
+    tree = ast.parse((REPO / "bench" / "__main__.py").read_text())
+    names = next(
+        {k.value: v.value for k, v in zip(n.value.keys, n.value.values, strict=True)}
+        for n in ast.walk(tree)
+        if isinstance(n, ast.Assign) and getattr(n.targets[0], "id", "") == "names"
+    )
+    modules = {
+        f"bench.{p.stem}"
+        for p in (REPO / "bench").glob("*.py")
+        if not p.stem.startswith("_") and "\ndef main(" in p.read_text()
+    }
+    assert set(names.values()) == modules
+    assert all(names[k] == f"bench.{k}" for k in names)

@@ -719,3 +719,63 @@ def test_motion_ompl_rows_trajectories_and_workers(tmp_path):
     for f in sorted((tmp_path / "w1" / "data").iterdir()):
         assert f.read_bytes() == (tmp_path / "w2" / "data" / f.name).read_bytes(), f.name
     assert "with motion planning" in (tmp_path / "w1" / "README.md").read_text()
+
+
+def _children(pid: int) -> dict[int, str]:
+    """Child processes of `pid` (Linux /proc): pid -> command line."""
+    out = {}
+    for d in Path("/proc").iterdir():
+        if not d.name.isdigit():
+            continue
+        try:
+            ppid = int((d / "stat").read_text().rsplit(")", 1)[1].split()[1])
+            if ppid == pid:
+                out[int(d.name)] = (d / "cmdline").read_bytes().replace(b"\0", b" ").decode()
+        except (OSError, ValueError, IndexError):
+            continue
+    return out
+
+
+def _alive(pid: int) -> bool:
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except OSError:
+        return False
+    return state != "Z"
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="needs Linux /proc")
+def test_workers_and_resource_tracker_exit_after_kill_9(tmp_path):
+    argv = ["generate", "--n-objects", str(N), "--count", "2000", "--case", "I"]
+    argv += ["--shard-size", "200", "--batch-size", "100", "--workers", "2", "--no-progress"]
+    out = tmp_path / "orphans"
+    proc = subprocess.Popen(
+        [PYTHON, "-m", "jaxretrieve.cli", *argv, "--out", str(out)],
+        cwd=REPO,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    deadline = time.monotonic() + 300
+    kids: dict[int, str] = {}
+    try:
+        while time.monotonic() < deadline and proc.poll() is None:
+            if any(out.glob("data/n12-shard*.parquet")):
+                break
+            time.sleep(0.01)
+        kids = _children(proc.pid)
+        assert proc.poll() is None and len(kids) >= 3, kids  # 2 workers + resource tracker
+        assert any("resource_tracker" in c for c in kids.values()), kids
+        proc.send_signal(signal.SIGKILL)
+        proc.wait(timeout=60)
+        while time.monotonic() < deadline and any(_alive(p) for p in kids):
+            time.sleep(0.1)
+        assert not [c for p, c in kids.items() if _alive(p)], "orphans left"
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+        for p in kids:  # only the processes this test started
+            if _alive(p):
+                os.kill(p, signal.SIGKILL)
+    assert main([*argv, "--out", str(out)]) == 0 and ds.verify(out) == []  # resumes

@@ -19,6 +19,7 @@ import concurrent.futures as cf
 import dataclasses
 import hashlib
 import multiprocessing as mp
+import os
 import statistics
 import time
 from collections.abc import Callable, Sequence
@@ -142,10 +143,14 @@ def _oracle_for(settings: PlannerSettings, time_limit_s: float) -> OmplMotionOra
     )
 
 
-def _worker_init() -> None:
+def _worker_init(parent_pid: int | None = None) -> None:
     from ._rrt import set_ompl_log_level
 
     set_ompl_log_level("error")
+    if parent_pid is not None:  # a process-pool worker: exit with its parent
+        from .._workers import watch_parent
+
+        watch_parent(parent_pid)
 
 
 def _warm_up(scene: SceneBatch, settings: PlannerSettings) -> None:
@@ -243,7 +248,9 @@ def run_tamp_experiment(
                 progress(i + 1, len(jobs))
     else:
         ctx = mp.get_context("spawn")  # mujoco / ompl state must not be forked
-        with cf.ProcessPoolExecutor(workers, mp_context=ctx, initializer=_worker_init) as ex:
+        with cf.ProcessPoolExecutor(
+            workers, mp_context=ctx, initializer=_worker_init, initargs=(os.getpid(),)
+        ) as ex:
             for i, r in enumerate(ex.map(_run_instance, jobs, chunksize=1)):
                 out.append(r)
                 if progress:
