@@ -80,6 +80,7 @@ from ._planners import (
     planner_tgraph_settings,
     vfh_half_width,
 )
+from ._progress import Progress
 from ._scene import (
     _GRID_KEYS,
     MAX_OBJECTS,
@@ -935,55 +936,6 @@ class GenerateSummary:
         )
 
 
-class _Progress:
-    """A rich progress bar on stderr (instances, instances/s, ETA), or nothing."""
-
-    def __init__(self, enabled: bool, total: int, done: int):
-        self.bar = None
-        if not (enabled and sys.stderr.isatty()):
-            return
-        try:
-            from rich.console import Console
-            from rich.progress import (
-                BarColumn,
-                MofNCompleteColumn,
-                Progress,
-                ProgressColumn,
-                TextColumn,
-                TimeElapsedColumn,
-                TimeRemainingColumn,
-            )
-            from rich.text import Text
-        except ImportError:
-            return
-
-        class RateColumn(ProgressColumn):
-            def render(self, task):
-                speed = task.finished_speed or task.speed
-                return Text("-- inst/s" if speed is None else f"{speed:,.0f} inst/s")
-
-        self.bar = Progress(
-            TextColumn("generate"),
-            BarColumn(),
-            MofNCompleteColumn(),
-            RateColumn(),
-            TimeElapsedColumn(),
-            TextColumn("ETA"),
-            TimeRemainingColumn(),
-            console=Console(stderr=True),
-        )
-        self.bar.start()
-        self.task = self.bar.add_task("generate", total=total, completed=done)
-
-    def advance(self, n: int) -> None:
-        if self.bar is not None:
-            self.bar.advance(self.task, n)
-
-    def close(self) -> None:
-        if self.bar is not None:
-            self.bar.stop()
-
-
 # ----------------------------------------------------------------------------------------------
 # One writer per folder
 # ----------------------------------------------------------------------------------------------
@@ -1401,7 +1353,9 @@ def _generate(
         "motion": motion,
         "parameters": params,
     }
-    bar = _Progress(progress, sum(s.rows for s in plan), summary.instances_skipped)
+    bar = Progress(
+        "generate", sum(s.rows for s in plan), summary.instances_skipped, enabled=progress
+    )
 
     def finish(shard: _Shard, data: bytes, times: dict) -> None:
         t0 = time.perf_counter()
@@ -1449,24 +1403,55 @@ def _generate(
     return summary
 
 
-def _run_processes(job, pending: list[_Shard], workers: int, finish, bar: _Progress) -> None:
+_BATCHES = None  # in a process-pool worker: the queue its finished batches' sizes go to
+
+
+def _compute_shard_reporting(job: dict[str, Any], shard: _Shard) -> tuple[bytes, dict]:
+    """`_compute_shard` in a pool worker, sending each finished batch's size to the parent."""
+    return _compute_shard(job, shard, on_batch=_BATCHES.put if _BATCHES is not None else None)
+
+
+def _pool_worker_init(parent_pid: int, batches) -> None:
+    global _BATCHES
+    _BATCHES = batches
+    _worker_init(parent_pid)
+
+
+def _run_processes(job, pending: list[_Shard], workers: int, finish, bar: Progress) -> None:
     import concurrent.futures as cf
     import multiprocessing
+    import queue
 
     ctx = multiprocessing.get_context("spawn")  # JAX is not fork-safe
+    batches = ctx.SimpleQueue()  # batch sizes from the workers: progress per batch
+
+    def drain() -> None:
+        while True:
+            try:
+                n = batches.get() if not batches.empty() else None
+            except (OSError, EOFError, queue.Empty):  # pragma: no cover - a worker died
+                n = None
+            if n is None:
+                return
+            bar.advance(n)
+
     with cf.ProcessPoolExecutor(
         max_workers=min(workers, len(pending)),
         mp_context=ctx,
-        initializer=_worker_init,
-        initargs=(os.getpid(),),
+        initializer=_pool_worker_init,
+        initargs=(os.getpid(), batches),
     ) as pool:
-        futures = {pool.submit(_compute_shard, job, s): s for s in pending}
+        futures = {pool.submit(_compute_shard_reporting, job, s): s for s in pending}
+        waiting = set(futures)
         try:
-            for fut in cf.as_completed(futures):
-                shard = futures[fut]
-                data, times = fut.result()
-                finish(shard, data, times)
-                bar.advance(shard.rows)
+            while waiting:
+                ready, waiting = cf.wait(waiting, timeout=0.25, return_when=cf.FIRST_COMPLETED)
+                drain()
+                for fut in ready:
+                    shard = futures[fut]
+                    data, times = fut.result()
+                    finish(shard, data, times)
+            drain()
         except BaseException:
             for f in futures:
                 f.cancel()
@@ -1483,7 +1468,7 @@ def _import_ray():
     return ray
 
 
-def _run_ray(job, pending: list[_Shard], workers: int, finish, bar: _Progress) -> None:
+def _run_ray(job, pending: list[_Shard], workers: int, finish, bar: Progress) -> None:
     ray = _import_ray()
     import warnings
 

@@ -548,48 +548,6 @@ def _cmd_plan(args) -> None:
     )
 
 
-class _RichBar:
-    """A rich progress bar on stderr (instances done, elapsed, ETA)."""
-
-    def __init__(self, label: str):
-        from rich.progress import (
-            BarColumn,
-            MofNCompleteColumn,
-            Progress,
-            TextColumn,
-            TimeElapsedColumn,
-            TimeRemainingColumn,
-        )
-
-        self.progress = Progress(
-            TextColumn(label),
-            BarColumn(),
-            MofNCompleteColumn(),
-            TimeElapsedColumn(),
-            TimeRemainingColumn(),
-        )
-        self.task = None
-        self.progress.start()
-
-    def update(self, total: int, done: int) -> None:
-        if self.task is None:
-            self.task = self.progress.add_task("", total=total)
-        self.progress.update(self.task, total=total, completed=done)
-
-    def close(self) -> None:
-        self.progress.stop()
-
-
-def _progress_bar(label: str):
-    """A progress bar when stderr is a terminal, else None (plain lines are printed)."""
-    if not sys.stderr.isatty():
-        return None
-    try:
-        return _RichBar(label)
-    except ImportError:
-        return None
-
-
 def _cmd_experiment(args) -> None:
     if args.motion == "none" and not args.task_level:
         raise CliError("choose --task-level (motion always feasible) or --motion ompl")
@@ -603,34 +561,37 @@ def _cmd_experiment(args) -> None:
 
     base = _planner_settings(args)
 
-    def progress(row):
-        print(
-            f"  done: case {row['case']} {row['planner']} ({row['replan']}) N={row['n_objects']}"
-            f" in {row['mean_time_s'] * row['instances']:.1f} s",
-            file=sys.stderr,
-            flush=True,
-        )
+    from ._progress import Progress
 
     t0 = time.perf_counter()
     if args.motion == "ompl":
         from .motion._tamp import run_tamp_experiment
 
-        bar = _progress_bar("TAMP instances")
-
-        def tick(done, total):
-            if bar is not None:
-                bar.update(total, done)
-            elif done % 10 == 0 or done == total:
-                print(
-                    f"  {done}/{total} instances, {time.perf_counter() - t0:.0f} s",
-                    file=sys.stderr,
-                    flush=True,
-                )
-
         rows = []
-        for j, mode in enumerate(args.replan):
-            planners = args.planners if j == 0 else [p for p in args.planners if p == "proposed"]
-            if planners:
+        modes = [
+            (mode, args.planners if j == 0 else [p for p in args.planners if p == "proposed"])
+            for j, mode in enumerate(args.replan)
+        ]
+        modes = [(mode, planners) for mode, planners in modes if planners]
+        with Progress("TAMP", 0) as bar:
+            for j, (mode, planners) in enumerate(modes):
+                total = args.instances * sum(
+                    1
+                    for _ in args.n_objects
+                    for c in args.cases
+                    for p in planners
+                    if p == "proposed" or c != "III"
+                )
+                label = f"TAMP {j + 1}/{len(modes)} (replan {mode}, {', '.join(planners)})"
+                bar.phase(f"{label}: starting {args.workers} worker(s), compiling", total)
+                started = []
+
+                def tick(done, total, label=label, started=started):
+                    if not started:
+                        started.append(True)
+                        bar.phase(label, total, 0)
+                    bar.update(done, total)
+
                 rows += run_tamp_experiment(
                     args.n_objects,
                     args.instances,
@@ -642,20 +603,36 @@ def _cmd_experiment(args) -> None:
                     workers=args.workers,
                     progress=tick,
                 )
-        if bar is not None:
-            bar.close()
         what = "TAMP experiment (OMPL RRTConnect motion planning)"
     else:
-        rows = run_task_level_experiment(
-            args.n_objects,
-            args.instances,
-            args.seed,
-            args.cases,
-            args.planners,
-            args.replan,
-            base,
-            progress=progress,
+        cells = sum(
+            len(args.replan) if p == "proposed" else 1
+            for _ in args.n_objects
+            for c in args.cases
+            for p in args.planners
+            if p == "proposed" or c != "III"
         )
+        with Progress("task-level experiment", cells, unit="cells") as bar:
+
+            def progress(row):
+                print(
+                    f"  done: case {row['case']} {row['planner']} ({row['replan']}) "
+                    f"N={row['n_objects']} in {row['mean_time_s'] * row['instances']:.1f} s",
+                    file=sys.stderr,
+                    flush=True,
+                )
+                bar.advance(1)
+
+            rows = run_task_level_experiment(
+                args.n_objects,
+                args.instances,
+                args.seed,
+                args.cases,
+                args.planners,
+                args.replan,
+                base,
+                progress=progress,
+            )
         what = "Task-level experiment (motion always feasible)"
     print(
         f"{what}, seed {args.seed}, {args.instances} instances per cell, "

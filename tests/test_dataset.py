@@ -565,6 +565,8 @@ def test_write_error_names_the_shard_and_keeps_finished_ones(tmp_path, monkeypat
     assert (summary.shards_skipped, summary.shards_written, summary.instances) == (1, 2, 200)
     err = capsys.readouterr().err
     assert "instances/s" in err and "1 complete shard(s)" in err, err
+    # stderr is not a terminal: plain progress lines, the last one at the end.
+    assert "  generate: 300/300 instances (100%)" in err, err
     ds.generate(fresh, cases=("I",), shard_size=100, **KW)
     assert_same_bytes(out, fresh)
     assert capsys.readouterr().err == ""  # progress=False: silent
