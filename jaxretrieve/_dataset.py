@@ -1473,6 +1473,7 @@ def _run_ray(job, pending: list[_Shard], workers: int, finish, bar: Progress) ->
     import warnings
 
     started = False
+    reaper = None
     if not ray.is_initialized():
         with warnings.catch_warnings():
             # Ray starts its processes with fork + exec; JAX's fork warning does not apply.
@@ -1480,12 +1481,23 @@ def _run_ray(job, pending: list[_Shard], workers: int, finish, bar: Progress) ->
             if os.environ.get("RAY_ADDRESS"):
                 ray.init(logging_level="warning", log_to_driver=False)
             else:
-                ray.init(
-                    num_cpus=workers,
-                    include_dashboard=False,
-                    logging_level="warning",
-                    log_to_driver=False,
-                )
+                # A local Ray started here shares this process's fate: its head processes die
+                # with it (Ray's kernel fate sharing); its node agents (children of the
+                # raylet) do not, so a reaper kills what is left if this process is killed.
+                from ._workers import start_reaper
+
+                reaper = start_reaper()
+                try:
+                    ray.init(
+                        num_cpus=workers,
+                        include_dashboard=False,
+                        logging_level="warning",
+                        log_to_driver=False,
+                    )
+                except BaseException:
+                    if reaper is not None:
+                        reaper.terminate()
+                    raise
         started = True
     running: dict[Any, _Shard] = {}
     try:
@@ -1513,6 +1525,9 @@ def _run_ray(job, pending: list[_Shard], workers: int, finish, bar: Progress) ->
     finally:
         if started:
             ray.shutdown()
+        if reaper is not None:
+            reaper.terminate()
+            reaper.wait()
 
 
 # ----------------------------------------------------------------------------------------------
