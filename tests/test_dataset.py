@@ -781,3 +781,50 @@ def test_workers_and_resource_tracker_exit_after_kill_9(tmp_path):
             if _alive(p):
                 os.kill(p, signal.SIGKILL)
     assert main([*argv, "--out", str(out)]) == 0 and ds.verify(out) == []  # resumes
+
+
+def _descendants(pid: int) -> dict[int, str]:
+    out, todo = {}, [pid]
+    while todo:
+        kids = _children(todo.pop())
+        out.update(kids)
+        todo += list(kids)
+    return out
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="needs Linux /proc")
+def test_local_ray_processes_exit_after_kill_9(tmp_path):
+    pytest.importorskip("ray")
+    argv = ["generate", "--n-objects", str(N), "--count", "4000", "--case", "I"]
+    argv += ["--shard-size", "200", "--batch-size", "100", "--workers", "2", "--backend", "ray"]
+    out = tmp_path / "ray"
+    env = {k: v for k, v in os.environ.items() if k != "RAY_ADDRESS"}
+    proc = subprocess.Popen(
+        [PYTHON, "-m", "jaxretrieve.cli", *argv, "--no-progress", "--out", str(out)],
+        cwd=REPO,
+        env=env,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    deadline = time.monotonic() + 400
+    kids: dict[int, str] = {}
+    try:
+        while time.monotonic() < deadline and proc.poll() is None:
+            if any(out.glob("data/n12-shard*.parquet")):
+                break
+            time.sleep(0.05)
+        kids = _descendants(proc.pid)
+        assert proc.poll() is None and any("raylet" in c for c in kids.values()), kids
+        proc.send_signal(signal.SIGKILL)
+        proc.wait(timeout=60)
+        while time.monotonic() < deadline and any(_alive(p) for p in kids):
+            time.sleep(0.1)
+        assert not [c for p, c in kids.items() if _alive(p)], "Ray processes left"
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+        for p in kids:  # only the processes this test started
+            if _alive(p):
+                os.kill(p, signal.SIGKILL)
