@@ -1,4 +1,5 @@
-"""`python -m bench tgraph [...]`: one entry point for the benchmarks, JSON lines out."""
+"""`python -m bench {tgraph,plan,scaling,generate,motion} [...]`: one entry point for every
+benchmark, JSON lines out; the measured rows are kept in `bench/results/` (`--out`)."""
 
 import sys
 
@@ -10,7 +11,6 @@ def main() -> int:
         "scaling": "bench.scaling",
         "generate": "bench.generate",
         "motion": "bench.motion",
-        "vfh_variants": "bench.vfh_variants",
     }
     if len(sys.argv) < 2 or sys.argv[1] not in names:
         print(f"usage: python -m bench {{{','.join(names)}}} [options]  (-h for options)")

@@ -17,7 +17,18 @@ from pathlib import Path
 
 import numpy as np
 
+from ._util import MissingExtraError
+from .geometry import EDGE_RULES, TGraphSettings
+from .planning import CASES, PLANNERS, REPLAN_MODES, VOLUME_METRICS, PlannerSettings
+
 EXIT_USAGE = 2
+MOTION_MODES = ("none", "ompl")
+PLUGIN_GROUP = "jaxretrieve.commands"
+"""Entry-point group of CLI plugins: each entry point is a function `add_commands(subparsers)`
+that adds subcommands with `set_defaults(run=<function(args) -> int | None>)`
+(docs/architecture.md)."""
+_TG = TGraphSettings()
+_PS = PlannerSettings()
 PLAN_FORMAT = "jaxretrieve.plan/2"
 """`plan --json` rows (docs/cli.md): `reachable`, `relocations`, `n_relocated` describe the
 initial RelocPath (Alg. 2 on the initial T-graph); `executed`, `n_executed`, `success`, `reason`
@@ -44,7 +55,7 @@ def _positive_int(text: str) -> int:
 
 
 def _n_objects(text: str) -> int:
-    from ._scene import MAX_OBJECTS
+    from .scene._scene import MAX_OBJECTS
 
     v = _positive_int(text)
     if v > MAX_OBJECTS:
@@ -56,7 +67,7 @@ def _n_objects(text: str) -> int:
 
 def _check_fit(n_objects) -> None:
     """Every N fits the paper's shelf (by area), checked before any work starts."""
-    from ._scene import SceneDistribution
+    from .scene._scene import SceneDistribution
 
     dist = SceneDistribution()
     for n in n_objects:
@@ -102,22 +113,25 @@ _GEOMETRY_HELP = {
 
 def _geometry(parser, volume: bool = True) -> None:
     parser.add_argument(
-        "--edge-rule", default="vfh", choices=["vfh", "swept"], help=_GEOMETRY_HELP["edge_rule"]
+        "--edge-rule", default=_TG.edge_rule, choices=EDGE_RULES, help=_GEOMETRY_HELP["edge_rule"]
     )
     parser.add_argument(
-        "--robot-size", type=_nonneg_float, default=0.035, help=_GEOMETRY_HELP["robot_size"]
+        "--robot-size",
+        type=_nonneg_float,
+        default=_TG.robot_size,
+        help=_GEOMETRY_HELP["robot_size"],
     )
     parser.add_argument(
         "--safety-margin",
         type=_nonneg_float,
-        default=0.002,
+        default=_TG.safety_margin,
         help=_GEOMETRY_HELP["safety_margin"],
     )
     if volume:
         parser.add_argument(
             "--volume-metric",
-            default="voxel",
-            choices=["voxel", "authors"],
+            default=_PS.volume_metric,
+            choices=VOLUME_METRICS,
             help=_GEOMETRY_HELP["volume_metric"],
         )
 
@@ -144,9 +158,35 @@ def _add(sub, name: str, summary: str, description: str, example: str, cache: bo
     return parser
 
 
+def _add_plugin_commands(sub) -> None:
+    """Subcommands of the installed plugins (entry points of `PLUGIN_GROUP`). A plugin that
+    fails to load prints nothing; its command (the entry point's name), if used, fails in one
+    line."""
+    from importlib.metadata import entry_points
+
+    try:
+        eps = list(entry_points(group=PLUGIN_GROUP))
+    except Exception:  # a broken installation must not break the core CLI
+        return
+    for ep in eps:
+        try:
+            ep.load()(sub)
+        except Exception as exc:  # noqa: BLE001  (any plugin error: report when used)
+            if ep.name in sub.choices:
+                continue
+            reason = f"{type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''}"
+
+            def broken(args, ep=ep, reason=reason):
+                raise CliError(f"command {ep.name!r} ({ep.value}) failed to load: {reason}")
+
+            bp = sub.add_parser(ep.name, help=f"(plugin {ep.value}: failed to load)")
+            bp.add_argument("rest", nargs=argparse.REMAINDER)
+            bp.set_defaults(run=broken)
+
+
 def _build_parser() -> argparse.ArgumentParser:
     from . import __version__
-    from ._scene import MAX_OBJECTS
+    from .scene._scene import MAX_OBJECTS
 
     p = _Parser(
         prog="jaxretrieve",
@@ -201,14 +241,14 @@ def _build_parser() -> argparse.ArgumentParser:
     pl.add_argument("file", help="scene file (.json or .jsonl)")
     pl.add_argument(
         "--case",
-        default="I",
-        choices=["I", "II", "III"],
+        default=_PS.case,
+        choices=CASES,
         help="perception case: I all known, II target known, III target unknown",
     )
     pl.add_argument(
         "--motion",
         default="none",
-        choices=["none", "ompl"],
+        choices=MOTION_MODES,
         help="'none': every pick is feasible (task level); 'ompl': OMPL RRTConnect motion "
         "planning per pick (needs mujoco, ompl and mink)",
     )
@@ -222,14 +262,14 @@ def _build_parser() -> argparse.ArgumentParser:
     )
     pl.add_argument(
         "--planner",
-        default="proposed",
-        choices=["proposed", "distance", "vfh"],
+        default=_PS.planner,
+        choices=PLANNERS,
         help="the paper's planner or a baseline (the baselines run Cases I and II only)",
     )
     pl.add_argument(
         "--replan",
-        default="always",
-        choices=["always", "on_change"],
+        default=_PS.replan,
+        choices=REPLAN_MODES,
         help="proposed planner: replan after every pick, or only when the known scene changed",
     )
     _geometry(pl)
@@ -259,7 +299,7 @@ def _build_parser() -> argparse.ArgumentParser:
     e.add_argument(
         "--motion",
         default="none",
-        choices=["none", "ompl"],
+        choices=MOTION_MODES,
         help="'ompl': task and motion planning with OMPL (instead of --task-level)",
     )
     e.add_argument(
@@ -270,22 +310,22 @@ def _build_parser() -> argparse.ArgumentParser:
     e.add_argument(
         "--cases",
         nargs="+",
-        default=["I", "II", "III"],
-        choices=["I", "II", "III"],
+        default=list(CASES),
+        choices=CASES,
         help="perception cases",
     )
     e.add_argument(
         "--planners",
         nargs="+",
-        default=["proposed", "distance", "vfh"],
-        choices=["proposed", "distance", "vfh"],
+        default=list(PLANNERS),
+        choices=PLANNERS,
         help="planners (the baselines skip Case III: they need the target's pose)",
     )
     e.add_argument(
         "--replan",
         nargs="+",
-        default=["always", "on_change"],
-        choices=["always", "on_change"],
+        default=list(REPLAN_MODES),
+        choices=REPLAN_MODES,
         help="replanning modes of the proposed planner (both by default)",
     )
     _geometry(e)
@@ -316,15 +356,15 @@ def _build_parser() -> argparse.ArgumentParser:
     g.add_argument(
         "--case",
         nargs="+",
-        default=["I", "II", "III"],
-        choices=["I", "II", "III"],
+        default=list(CASES),
+        choices=CASES,
         help="perception cases planned per scene",
     )
     g.add_argument(
         "--planner",
         nargs="+",
-        default=["proposed"],
-        choices=["proposed", "distance", "vfh"],
+        default=[_PS.planner],
+        choices=PLANNERS,
         help="planners (the baselines run Cases I and II only)",
     )
     g.add_argument("--seed", type=_seed, default=0, help="scene seed in [0, 2**32)")
@@ -360,13 +400,13 @@ def _build_parser() -> argparse.ArgumentParser:
     g.add_argument(
         "--motion",
         default="none",
-        choices=["none", "ompl"],
+        choices=MOTION_MODES,
         help="'ompl': every run planned with OMPL motion planning, trajectories stored",
     )
     g.add_argument(
         "--replan",
-        default="always",
-        choices=["always", "on_change"],
+        default=_PS.replan,
+        choices=REPLAN_MODES,
         help="replanning mode of the proposed planner",
     )
     _geometry(g)
@@ -409,6 +449,7 @@ def _build_parser() -> argparse.ArgumentParser:
         "--n-objects", type=_n_objects, nargs="+", default=[12, 16, 20], help=n_help + ", each"
     )
     d.add_argument("--seed", type=_seed, default=0, help="scene seed in [0, 2**32)")
+    _add_plugin_commands(sub)
     return p
 
 
@@ -429,7 +470,7 @@ def _cmd_sample(args) -> None:
 
 def _check_output(flag: str, path) -> None:
     """An output file can be written (checked before the work that produces it)."""
-    from ._io import output_problem
+    from ._util import output_problem
 
     problem = output_problem(path)
     if problem is not None:
@@ -479,13 +520,9 @@ def _plan_rows(batch, adjacency, result, edge_rule: str, case: str, motion: str)
 
 def _planner_settings(args, **extra):
     """PlannerSettings from the shared geometry options (+ extra fields); errors -> CliError."""
-    from ._planners import PlannerSettings
-
     try:
         return PlannerSettings(
-            edge_rule=args.edge_rule,
-            robot_size=args.robot_size,
-            safety_margin=args.safety_margin,
+            tgraph=TGraphSettings(args.edge_rule, args.robot_size, args.safety_margin),
             volume_metric=args.volume_metric,
             **extra,
         )
@@ -500,7 +537,7 @@ def _cmd_plan(args) -> None:
 
     scenes = read_scenes(args.file)
     from . import SceneBatch, relocpath, tgraph
-    from ._planners import plan_scene
+    from .planning import plan_scene
 
     batch = SceneBatch.from_scenes(scenes)
     adjacency = tgraph(batch, args.edge_rule, args.robot_size, args.safety_margin)
@@ -553,7 +590,7 @@ def _cmd_experiment(args) -> None:
         raise CliError("choose --task-level (motion always feasible) or --motion ompl")
     if args.motion == "ompl" and args.task_level:
         raise CliError("--task-level and --motion ompl exclude each other")
-    from ._experiment import EXPERIMENT_FORMAT, format_table, run_task_level_experiment
+    from .experiments import EXPERIMENT_FORMAT, format_table, run_task_level_experiment
 
     _check_fit(args.n_objects)
     if args.json_path:
@@ -561,11 +598,11 @@ def _cmd_experiment(args) -> None:
 
     base = _planner_settings(args)
 
-    from ._progress import Progress
+    from ._util import Progress
 
     t0 = time.perf_counter()
     if args.motion == "ompl":
-        from .motion._tamp import run_tamp_experiment
+        from .experiments import run_tamp_experiment
 
         rows = []
         modes = [
@@ -639,7 +676,7 @@ def _cmd_experiment(args) -> None:
         f"{time.perf_counter() - t0:.1f} s; #relocated: mean (sd) over successes, target included"
     )
     if args.motion == "ompl":
-        from .motion._tamp import format_tamp_table
+        from .experiments import format_tamp_table
 
         print(format_tamp_table(rows))
         print(
@@ -655,7 +692,7 @@ def _cmd_experiment(args) -> None:
     else:
         print(format_table(rows))
     if args.json_path:
-        from ._io import atomic_write_text
+        from ._util import atomic_write
 
         payload = {
             "format": EXPERIMENT_FORMAT,
@@ -666,11 +703,11 @@ def _cmd_experiment(args) -> None:
             "motion": args.motion,
             "rows": rows,
         }
-        atomic_write_text(args.json_path, [json.dumps(payload, indent=1) + "\n"])
+        atomic_write(args.json_path, [json.dumps(payload, indent=1) + "\n"])
 
 
 def _cmd_generate(args) -> None:
-    from ._dataset import generate
+    from .datasets._dataset import generate
 
     try:
         base = _planner_settings(args)
@@ -694,7 +731,7 @@ def _cmd_generate(args) -> None:
     except ImportError as exc:
         raise CliError(str(exc)) from None
     # A resumed folder may still hold something that fails verify (e.g. a stray file in data/).
-    from ._dataset import verify
+    from .datasets._dataset import verify
 
     problems = verify(args.out)
     if problems:
@@ -710,7 +747,7 @@ def _cmd_generate(args) -> None:
 
 
 def _cmd_dataset(args) -> int:
-    from ._dataset import _open_dir, verify
+    from .datasets._dataset import _open_dir, verify
 
     problems = verify(args.dir)
     if problems:
@@ -804,18 +841,19 @@ def main(argv: Sequence[str] | None = None) -> int:
         args = parser.parse_args(argv)
         _check_unique(args)
         _enable_compile_cache(args)
-        rc = {
+        core = {
             "sample": _cmd_sample,
             "plan": _cmd_plan,
             "experiment": _cmd_experiment,
             "generate": _cmd_generate,
             "dataset": _cmd_dataset,
             "demo": _cmd_demo,
-        }[args.command](args)
+        }
+        rc = (core.get(args.command) or args.run)(args)
     except CliError as exc:
         print(f"jaxretrieve: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
-    except (ValueError, OSError) as exc:
+    except (ValueError, OSError, MissingExtraError) as exc:
         msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
         print(f"jaxretrieve: error: {msg}", file=sys.stderr)
         return EXIT_USAGE

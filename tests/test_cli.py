@@ -219,10 +219,12 @@ def test_plan_bad_options(tmp_path, capsys, args):
 @pytest.mark.parametrize(
     "argv, needle",
     [
-        (["sample", "--count", "0", "--out", "{tmp}/s.jsonl"], "--count"),
+        pytest.param(
+            ["sample", "--count", "0", "--out", "{tmp}/s.jsonl"], "--count", marks=pytest.mark.slow
+        ),
         # Goes past argument parsing: imports the package (and jax) before failing.
         (["sample", "--count", "2", "--out", "{tmp}/missing/s.jsonl"], "does not exist"),
-        (["plan", "{tmp}/nope.jsonl"], "nope.jsonl"),
+        pytest.param(["plan", "{tmp}/nope.jsonl"], "nope.jsonl", marks=pytest.mark.slow),
     ],
 )
 def test_subprocess_errors_are_one_line(tmp_path, argv, needle):
@@ -545,7 +547,9 @@ def test_every_command_and_option_explains_itself(capsys):
 
     from jaxretrieve.cli import _build_parser
 
-    commands = list(_subparsers(_build_parser()))
+    core = {"sample", "plan", "experiment", "generate", "dataset", "verify", "demo"}
+    # The core commands (plugins' commands are their packages' to test).
+    commands = [(p, c) for p, c in _subparsers(_build_parser()) if len(p) == 1 or p[-1] in core]
     assert {p[-1] for p, _ in commands} >= {"sample", "plan", "experiment", "generate", "demo"}
     for path, parser in commands:
         where = " ".join(path)

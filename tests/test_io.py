@@ -409,7 +409,7 @@ def _fail_on_call(monkeypatch, n: int) -> list[int]:
             raise RuntimeError("serialisation failed")
         return real(*args, **kwargs)
 
-    monkeypatch.setattr(jaxretrieve._io.json, "dumps", dumps)
+    monkeypatch.setattr(jaxretrieve.scene._io.json, "dumps", dumps)
     return calls
 
 
@@ -443,7 +443,7 @@ def test_failed_write_mid_file_is_really_mid_file(tmp_path, monkeypatch, batch):
         seen.append((src, dst))
         return real_replace(src, dst)
 
-    monkeypatch.setattr(jaxretrieve._io.os, "replace", spy_replace)
+    monkeypatch.setattr(jaxretrieve._util.os, "replace", spy_replace)
     write_scenes(path, batch[:2])
     assert len(seen) == 1 and os.path.dirname(seen[0][0]) == str(tmp_path)
     _fail_on_call(monkeypatch, 2)
@@ -478,7 +478,8 @@ def test_written_file_has_umask_permissions(tmp_path, batch):
 def test_atomic_write_fsyncs_the_folder_after_the_rename(tmp_path, monkeypatch, batch):
     """One atomic writer (scene files, manifests, cards, shards): fsync the file, rename, then
     fsync the folder, so that the rename itself survives a crash."""
-    from jaxretrieve import _dataset, _io
+    from jaxretrieve import _util
+    from jaxretrieve.datasets import _dataset
 
     log = []
     real_fsync, real_replace = os.fsync, os.replace
@@ -498,7 +499,7 @@ def test_atomic_write_fsyncs_the_folder_after_the_rename(tmp_path, monkeypatch, 
     folder.mkdir()
     write_scenes(folder / "s.jsonl", batch)
     _dataset._write_shard(folder, "x.parquet", b"bytes")
-    _io.atomic_write_text(folder / "m.json", ["{}"])
+    _util.atomic_write(folder / "m.json", ["{}"])
     ino = folder.stat().st_ino
     kinds = [(k, v if k == "replace" else v == ino) for k, v in log]
     for name in ("s.jsonl", "x.parquet", "m.json"):

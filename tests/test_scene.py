@@ -461,7 +461,7 @@ def test_crowded_request_fails_instead_of_hanging():
 
 
 def test_scene_limits():
-    import jaxretrieve._scene as sc
+    import jaxretrieve.scene._scene as sc
 
     assert SceneDistribution().capacity == 187  # floor(pi / (2 sqrt 3) * 0.405 / (pi 0.025^2))
     xy = [[0.05 + 0.1 * (i % 19), 0.05 + 0.1 * (i // 19)] for i in range(sc.MAX_OBJECTS + 1)]
