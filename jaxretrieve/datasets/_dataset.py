@@ -120,10 +120,10 @@ OLD_FORMATS = ("jaxretrieve.dataset/1", "jaxretrieve.dataset/2")
 MANIFEST_NAME = "manifest.json"
 CARD_NAME = "README.md"
 DATA_DIR = "data"
+"""Sub-folder of DIR with the shards (and nothing else but hidden temporary files)."""
 LOCK_NAME = ".jaxretrieve.lock"
 """Lock file of a run writing to DIR (hidden; it exists only while a run holds it, or after a
 run was killed: the next run then takes it over)."""
-"""Sub-folder of DIR with the shards (and nothing else but hidden temporary files)."""
 DEFAULT_BATCH_SIZE = 8192
 """Scenes per `plan_batch` call (the last batch of a shard is filled up with later scenes)."""
 TGRAPH_CHUNK = 512
