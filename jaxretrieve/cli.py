@@ -747,7 +747,8 @@ def _cmd_generate(args) -> None:
 
 
 def _cmd_dataset(args) -> int:
-    from .datasets._dataset import _open_dir, verify
+    from .datasets._loading import verify
+    from .datasets._manifest import _open_dir
 
     problems = verify(args.dir)
     if problems:

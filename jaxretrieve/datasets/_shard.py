@@ -1,0 +1,283 @@
+"""One shard: sample, T-graph and plan its scenes on the device(s), to Arrow, to Parquet bytes;
+written atomically."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import time
+from collections.abc import Callable
+from functools import partial
+from pathlib import Path
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jax.sharding import PartitionSpec
+
+from .._util import atomic_write
+from ..geometry._tgraph import resolve_tgraph_settings, tgraph_kernel
+from ..planning import _sharding
+from ..planning._batched import REPLANNED, SEARCHED, default_slots, plan_batch
+from ..planning._kernels import vfh_half_width
+from ..planning._settings import (
+    PlannerSettings,
+)
+from ..planning._sharding import batch_mesh, plan_kernel_sharded, tgraph_kernel_sharded
+from ..scene._scene import (
+    _GRID_KEYS,
+    SceneBatch,
+    SceneDistribution,
+    _grid_ints,
+    _sample_grid,
+    grid_to_metres,
+    sample_scenes,
+    scenes_from_grid,
+)
+from ._manifest import (
+    _Shard,
+)
+from ._schema import (
+    DATASET_FORMAT,
+    PARQUET_OPTIONS,
+    TGRAPH_CHUNK,
+    _pa,
+    schema,
+)
+
+
+def _list_array(values: np.ndarray, lengths: np.ndarray):
+    pa, _ = _pa()
+    offsets = np.zeros(lengths.size + 1, np.int32)
+    np.cumsum(lengths, out=offsets[1:])
+    return pa.ListArray.from_arrays(pa.array(offsets), pa.array(values))
+
+
+def _fixed_lists(arr: np.ndarray):
+    """(B, K...) array -> list column of the K... values of each row, flattened."""
+    b = arr.shape[0]
+    flat = np.ascontiguousarray(arr.reshape(b, -1))
+    return _list_array(flat.reshape(-1), np.full(b, flat.shape[1], np.int32))
+
+
+def _ragged(padded: np.ndarray, lengths: np.ndarray, dtype=np.int16):
+    """(B, M) padded rows and (B,) lengths -> list<dtype> of the first lengths[i] values."""
+    keep = np.arange(padded.shape[1])[None, :] < lengths[:, None]
+    return _list_array(padded[keep].astype(dtype), lengths.astype(np.int32))
+
+
+def _sample_chunk(
+    seed: int, chunk: int, n: int, start: int, take: int, dist: SceneDistribution
+) -> SceneBatch:
+    """`chunk` scenes from `start` (one compiled shape); rows past `take` only fill the batch."""
+    try:
+        return sample_scenes(seed, chunk, n, start_index=start, distribution=dist)
+    except ValueError:
+        if take == chunk:
+            raise
+    # A filler scene failed to sample: sample the real rows alone (raises if one of them
+    # fails), and fill up with copies of the last one.
+    real = sample_scenes(seed, take, n, start_index=start, distribution=dist)
+    fill = jnp.full((chunk - take,), take - 1)
+    return jax.tree_util.tree_map(lambda a: jnp.concatenate([a, a[fill]]), real)
+
+
+def _local_devices(count: int | None) -> list:
+    """The first `count` (None: all) of this process's `jax.local_devices()`."""
+    devs = jax.local_devices()
+    if count is None:
+        return devs
+    if count > len(devs):
+        raise ValueError(
+            f"devices: {count} requested, this process has {len(devs)} {devs[0].platform} device(s)"
+        )
+    return devs[:count]
+
+
+@partial(jax.jit, static_argnames=("chunk", "n", "dist", "mesh"))
+def _sample_sharded(key, start, chunk: int, n: int, dist: SceneDistribution, mesh):
+    """Scenes start ... start + chunk - 1 of the seed `key`, each device sampling its block of
+    the mesh's batch axis; (SceneBatch, ok (chunk,)) with no host check of ok (the caller's)."""
+    per = chunk // mesh.size
+    grid = _grid_ints(dist)
+    grid_arr = jnp.asarray([grid[k] for k in _GRID_KEYS], jnp.int32)
+
+    def block(key, start):
+        first = start + jax.lax.axis_index(_sharding.AXIS).astype(jnp.int32) * per
+        idx = first + jnp.arange(per, dtype=jnp.int32)
+        x, y, r, h, valid, target, ok = _sample_grid(
+            key, idx, grid_arr, n, n, int(dist.candidates), int(dist.max_rounds)
+        )
+        return scenes_from_grid(x, y, r, h, valid, target, dist), ok
+
+    return jax.shard_map(
+        block,
+        mesh=mesh,
+        in_specs=(PartitionSpec(), PartitionSpec()),
+        out_specs=PartitionSpec(_sharding.AXIS),
+        check_vma=False,
+    )(key, start)
+
+
+def _batch_kernels(job, n: int, start: int, take: int, chunk: int, tg_graph, tg_plan, mesh):
+    """Sampling, initial T-graphs and every run's plans of one batch, on the device(s).
+
+    `mesh` None: the one-device kernels (`sample_scenes`, `tgraph_kernel`, `plan_batch`);
+    else the sharded ones, dispatched one after the other with no host round trip (the
+    sampling failures are checked on the host after the kernels). Returns device arrays.
+    """
+    seed, dist = job["seed"], job["distribution"]
+    runs = job["runs"] if job.get("motion", "none") == "none" else []  # motion: per scene
+    if mesh is None:
+        scenes = _sample_chunk(seed, chunk, n, start, take, dist)
+        adj = tgraph_kernel(scenes, tg_graph)
+        results = [plan_batch(scenes, s, tg_plan) for _, s in runs]
+        return scenes, adj, results
+    scenes, ok = _sample_sharded(jax.random.key(seed), jnp.int32(start), chunk, n, dist, mesh)
+    adj = tgraph_kernel_sharded(scenes, tg_graph, mesh)
+    slots = default_slots(chunk // mesh.size)
+    results = [
+        plan_kernel_sharded(scenes, s, tg_plan, vfh_half_width(s.vfh_range_deg), slots, mesh)
+        for _, s in runs
+    ]
+    if not np.asarray(ok)[:take].all():
+        # A real row could not be sampled: sample_scenes raises its message. (Rows past
+        # `take` only fill the batch; their results are dropped.)
+        sample_scenes(seed, take, n, start_index=start, distribution=dist)
+        raise AssertionError("sampling failed in the sharded sampler only")  # pragma: no cover
+    return scenes, adj, results
+
+
+def _compute_shard(
+    job: dict[str, Any], shard: _Shard, on_batch: Callable[[int], None] | None = None
+) -> tuple[bytes, dict]:
+    """Parquet bytes of one shard and its timings (kernel_s, host_s, serialize_s)."""
+    pa, pq = _pa()
+    seed, n = job["seed"], shard.n_objects
+    dist: SceneDistribution = job["distribution"]
+    runs: list[tuple[tuple[str, str], PlannerSettings]] = job["runs"]
+    mesh = None
+    chunk = job["chunk"]
+    if job.get("kernel_path", "mesh") == "mesh":
+        mesh = batch_mesh(_local_devices(job.get("devices")))
+        chunk = -(-chunk // mesh.size) * mesh.size  # a multiple of the device count
+    # Static T-graph bounds valid for every scene of the distribution (radii >= the smallest
+    # grid radius): one compiled kernel for every batch, results independent of the batch.
+    grid = _grid_ints(dist)
+    r_min = float(grid_to_metres(np.array([grid["r_lo"]], np.int32), dist.quantum_um)[0])
+    tg_plan = resolve_tgraph_settings(
+        runs[0][1].tgraph, subsets=True, radius_min=r_min, shelf_max=dist.shelf_size
+    )
+    tg_graph = dataclasses.replace(tg_plan, chunk=TGRAPH_CHUNK)
+    iu = np.triu_indices(n + 1, 1)
+    kernel_s = host_s = 0.0
+    parts: dict[str, list] = {}
+
+    def add(name, arrow_array):
+        parts.setdefault(name, []).append(arrow_array)
+
+    end = shard.start + shard.rows
+    for start in range(shard.start, end, chunk):
+        take = min(chunk, end - start)
+        t0 = time.perf_counter()
+        scenes, adj, results = _batch_kernels(job, n, start, take, chunk, tg_graph, tg_plan, mesh)
+        jax.block_until_ready((scenes, adj, results))
+        t1 = time.perf_counter()
+        sc = {k: v[:take] for k, v in scenes.to_numpy().items()}
+        bits = np.asarray(adj)[:take][:, iu[0], iu[1]]
+        add("seed", pa.array(np.full(take, seed, np.int64)))
+        add("index", pa.array(np.arange(start, start + take, dtype=np.int64)))
+        add("n_objects", pa.array(np.full(take, n, np.int16)))
+        for name in ("shelf_size", "robot_xy", "camera_xyz", "xy", "radius", "height"):
+            add(
+                name,
+                _fixed_lists(sc[name][:, :n] if name in ("xy", "radius", "height") else sc[name]),
+            )
+        add("target", pa.array(sc["target"].astype(np.int16)))
+        packed = np.ascontiguousarray(np.packbits(bits, axis=1))
+        offsets = np.arange(take + 1, dtype=np.int32) * packed.shape[1]
+        add(
+            "tgraph_bits",
+            pa.Array.from_buffers(
+                pa.binary(), take, [None, pa.py_buffer(offsets), pa.py_buffer(packed)]
+            ),
+        )
+        add("n_edges", pa.array(bits.sum(axis=1).astype(np.int16)))
+        acc = np.asarray(adj)[:take, n, :n]
+        order = np.where(acc, np.arange(n)[None, :], n)
+        add("accessible", _ragged(np.sort(order, axis=1), acc.sum(axis=1)))
+        if job.get("motion", "none") != "none":
+            from ._dataset_motion import motion_run_arrays, plan_with_motion_rows
+
+            t_m = time.perf_counter()
+            planned = plan_with_motion_rows(scenes, start, take, seed, n, runs)
+            for ((planner, case), _), rows in zip(runs, planned, strict=True):
+                for name, arr in motion_run_arrays(planner, case, rows, n).items():
+                    add(name, arr)
+            t_motion = time.perf_counter() - t_m
+            kernel_s += t_motion  # motion planning counts as planning, not host conversion
+            t1 += t_motion
+        else:
+            for ((planner, case), _), res in zip(runs, results, strict=True):
+                p = f"{planner}_{case}"
+                r = {k: np.asarray(v)[:take] for k, v in dataclasses.asdict(res).items()}
+                add(f"{p}_relocations", _ragged(r["executed"], r["n_executed"]))
+                add(f"{p}_success", pa.array(r["success"].astype(bool)))
+                add(f"{p}_n_relocated", pa.array(r["n_executed"].astype(np.int16)))
+                add(f"{p}_initial_plan", _ragged(r["initial_plan"], r["n_initial"]))
+                add(f"{p}_n_revealed", pa.array(r["n_revealed"].astype(np.int16)))
+                add(f"{p}_n_replans", pa.array(r["n_replans"].astype(np.int16)))
+                flags = r["step_flags"]
+                add(f"{p}_step_searched", _ragged((flags & SEARCHED) != 0, r["n_executed"], bool))
+                add(f"{p}_step_replanned", _ragged((flags & REPLANNED) != 0, r["n_executed"], bool))
+                add(f"{p}_revealed_at", _fixed_lists(r["revealed_at"][:, :n].astype(np.int16)))
+        kernel_s += t1 - t0
+        host_s += time.perf_counter() - t1
+        if on_batch is not None:
+            on_batch(take)
+    t2 = time.perf_counter()
+    sch = schema([r for r, _ in runs], job.get("motion", "none")).with_metadata(
+        {
+            "jaxretrieve": json.dumps(
+                {
+                    "format": DATASET_FORMAT,
+                    "seed": seed,
+                    "n_objects": n,
+                    "shard": shard.shard,
+                    "start_index": shard.start,
+                    "rows": shard.rows,
+                    "parameters": job["parameters"],
+                }
+            )
+        }
+    )
+    # One contiguous chunk per column: the file's layout depends on the rows only.
+    table = pa.Table.from_arrays([pa.concat_arrays(parts[f.name]) for f in sch], schema=sch)
+    t3 = time.perf_counter()
+    sink = pa.BufferOutputStream()
+    pq.write_table(table, sink, **PARQUET_OPTIONS)
+    data = sink.getvalue().to_pybytes()
+    host_s += t3 - t2
+    return data, {"kernel_s": kernel_s, "host_s": host_s, "serialize_s": time.perf_counter() - t3}
+
+
+def _worker_init(parent_pid: int | None = None) -> None:
+    # Several processes on one accelerator must not each preallocate most of its memory.
+    os.environ.setdefault("XLA_PYTHON_CLIENT_PREALLOCATE", "false")
+    if parent_pid is not None:  # a process-pool worker: exit with its parent
+        from .._util import watch_parent
+
+        watch_parent(parent_pid)
+
+
+def _compute_shard_task(job: dict[str, Any], shard: _Shard) -> tuple[bytes, dict]:
+    _worker_init()
+    return _compute_shard(job, shard)
+
+
+def _write_shard(out_dir: Path, name: str, data: bytes) -> None:
+    """`name` (relative to DIR) via a hidden temp file in its folder, fsync, rename, fsync the
+    folder; the temp file is removed on failure."""
+    atomic_write(out_dir / name, [data])
