@@ -8,7 +8,9 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
+import textwrap
 import time
 from collections.abc import Sequence
 from pathlib import Path
@@ -28,6 +30,10 @@ that adds subcommands with `set_defaults(run=<function(args) -> int | None>)`
 (docs/architecture.md)."""
 _TG = TGraphSettings()
 _PS = PlannerSettings()
+PLAN_FORMAT = "jaxretrieve.plan/2"
+"""`plan --json` rows (docs/cli.md): `reachable`, `relocations`, `n_relocated` describe the
+initial RelocPath (Alg. 2 on the initial T-graph); `executed`, `n_executed`, `success`, `reason`
+the run of the chosen planner (`PlanResult`)."""
 
 
 class CliError(Exception):
@@ -47,6 +53,29 @@ def _positive_int(text: str) -> int:
     if v < 1:
         raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}")
     return v
+
+
+def _n_objects(text: str) -> int:
+    from .scene._scene import MAX_OBJECTS
+
+    v = _positive_int(text)
+    if v > MAX_OBJECTS:
+        raise argparse.ArgumentTypeError(
+            f"{v} objects exceed the limit of {MAX_OBJECTS} per scene (MAX_OBJECTS)"
+        )
+    return v
+
+
+def _check_fit(n_objects) -> None:
+    """Every N fits the paper's shelf (by area), checked before any work starts."""
+    from .scene._scene import SceneDistribution
+
+    dist = SceneDistribution()
+    for n in n_objects:
+        try:
+            dist.check_n_objects(n)
+        except ValueError as exc:
+            raise CliError(f"--n-objects: {exc}") from None
 
 
 def _nonneg_float(text: str) -> float:
@@ -69,12 +98,65 @@ def _seed(text: str) -> int:
     return v
 
 
-def _add_settings_options(p: argparse.ArgumentParser) -> None:
-    """The T-graph and search-metric options shared by plan, experiment and generate."""
-    p.add_argument("--edge-rule", default=_TG.edge_rule, choices=EDGE_RULES)
-    p.add_argument("--robot-size", type=_nonneg_float, default=_TG.robot_size)
-    p.add_argument("--safety-margin", type=_nonneg_float, default=_TG.safety_margin)
-    p.add_argument("--volume-metric", default=_PS.volume_metric, choices=VOLUME_METRICS)
+class _Formatter(argparse.ArgumentDefaultsHelpFormatter, argparse.RawDescriptionHelpFormatter):
+    """Shows every option's default; keeps the descriptions' and examples' line breaks."""
+
+
+_GEOMETRY_HELP = {
+    "edge_rule": "T-graph edge rule: 'vfh' (the paper's VFH+ cone) or 'swept' (exact swept "
+    "corridor)",
+    "robot_size": "robot hand width r_r in metres (T-graph corridors)",
+    "safety_margin": "safety margin r_s in metres added to the corridors",
+    "volume_metric": "occlusion volume of Alg. 4: 'voxel' (exact voxel count) or 'authors' "
+    "(the authors' code's approximation)",
+}
+
+
+def _geometry(parser, volume: bool = True) -> None:
+    parser.add_argument(
+        "--edge-rule", default=_TG.edge_rule, choices=EDGE_RULES, help=_GEOMETRY_HELP["edge_rule"]
+    )
+    parser.add_argument(
+        "--robot-size",
+        type=_nonneg_float,
+        default=_TG.robot_size,
+        help=_GEOMETRY_HELP["robot_size"],
+    )
+    parser.add_argument(
+        "--safety-margin",
+        type=_nonneg_float,
+        default=_TG.safety_margin,
+        help=_GEOMETRY_HELP["safety_margin"],
+    )
+    if volume:
+        parser.add_argument(
+            "--volume-metric",
+            default=_PS.volume_metric,
+            choices=VOLUME_METRICS,
+            help=_GEOMETRY_HELP["volume_metric"],
+        )
+
+
+_CACHE_HELP = (
+    "do not use JAX's persistent compilation cache ($XDG_CACHE_HOME/jaxretrieve/jax, default "
+    "~/.cache/jaxretrieve/jax); the environment variable JAXRETRIEVE_NO_COMPILE_CACHE=1 does "
+    "the same"
+)
+
+
+def _add(sub, name: str, summary: str, description: str, example: str, cache: bool = True):
+    parser = sub.add_parser(
+        name,
+        help=summary,
+        description=textwrap.fill(description, 88, break_on_hyphens=False),
+        epilog="example:\n  " + example.replace("\n", "\n  "),
+        formatter_class=_Formatter,
+    )
+    if cache:  # also accepted after the command (SUPPRESS: keeps the top-level value)
+        parser.add_argument(
+            "--no-compile-cache", action="store_true", default=argparse.SUPPRESS, help=_CACHE_HELP
+        )
+    return parser
 
 
 def _add_plugin_commands(sub) -> None:
@@ -104,20 +186,73 @@ def _add_plugin_commands(sub) -> None:
 
 
 def _build_parser() -> argparse.ArgumentParser:
-    p = _Parser(prog="jaxretrieve", description="Target retrieval planning (Nam et al. 2020).")
-    sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    from . import __version__
+    from .scene._scene import MAX_OBJECTS
 
-    s = sub.add_parser("sample", help="sample scenes of the paper's distribution to JSON lines")
-    s.add_argument("--n-objects", type=_positive_int, default=20)
-    s.add_argument("--count", type=_positive_int, default=1000)
-    s.add_argument("--seed", type=_seed, default=0)
-    s.add_argument("--start-index", type=int, default=0)
-    s.add_argument("--out", required=True, help="output file (.jsonl, or .json for one scene)")
+    p = _Parser(
+        prog="jaxretrieve",
+        description=textwrap.fill(
+            "Target retrieval from a cluttered shelf (Nam et al., ICRA 2020): sample "
+            "scenes, build T-graphs, plan with RelocPath and the baselines, run the paper's "
+            "experiment, generate datasets. `jaxretrieve COMMAND --help` describes a command.",
+            88,
+        ),
+        epilog="example:\n  jaxretrieve demo --count 100",
+        formatter_class=_Formatter,
+    )
+    p.add_argument("--version", action="version", version=f"jaxretrieve {__version__}")
+    p.add_argument("--no-compile-cache", action="store_true", help=_CACHE_HELP)
+    sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser, metavar="COMMAND")
+    n_help = f"objects per scene N, target included (at most {MAX_OBJECTS})"
 
-    pl = sub.add_parser("plan", help="T-graph and RelocPath for every scene of a file")
+    s = _add(
+        sub,
+        "sample",
+        "sample scenes of the paper's distribution to JSON lines",
+        "Samples scenes of the paper's distribution (N cylinders of 5-6 cm on a 0.9 x 0.45 m "
+        "shelf floor, one of them the target) and writes them as jaxretrieve.scene/1 JSON. "
+        "Scene k of a seed depends only on (seed, k), so files made in pieces with "
+        "--start-index agree with one made at once.",
+        "jaxretrieve sample --n-objects 20 --count 1000 --seed 0 --out scenes.jsonl",
+    )
+    s.add_argument("--n-objects", type=_n_objects, default=20, help=n_help)
+    s.add_argument("--count", type=_positive_int, default=1000, help="number of scenes")
+    s.add_argument("--seed", type=_seed, default=0, help="scene seed in [0, 2**32)")
+    s.add_argument(
+        "--start-index", type=int, default=0, help="global index of the first scene of the seed"
+    )
+    s.add_argument(
+        "--out",
+        required=True,
+        help="output file: .jsonl (one scene per line) or .json (one scene); required",
+    )
+
+    pl = _add(
+        sub,
+        "plan",
+        "T-graph and RelocPath for every scene of a file, then the chosen planner's run",
+        "For every scene of a .json or .jsonl file: the initial T-graph (Alg. 1) and its "
+        "RelocPath (Alg. 2), then a run of the chosen planner with the perception of the "
+        "case (task level, or with OMPL motion planning). Prints one line per scene, or with "
+        "--json one jaxretrieve.plan/2 object per scene (docs/cli.md), and a summary line "
+        "on stderr.",
+        "jaxretrieve sample --n-objects 12 --count 10 --out s.jsonl\n"
+        "jaxretrieve plan s.jsonl --case II --json > plans.jsonl",
+    )
     pl.add_argument("file", help="scene file (.json or .jsonl)")
-    pl.add_argument("--case", default=_PS.case, choices=CASES)
-    pl.add_argument("--motion", default="none", choices=MOTION_MODES)
+    pl.add_argument(
+        "--case",
+        default=_PS.case,
+        choices=CASES,
+        help="perception case: I all known, II target known, III target unknown",
+    )
+    pl.add_argument(
+        "--motion",
+        default="none",
+        choices=MOTION_MODES,
+        help="'none': every pick is feasible (task level); 'ompl': OMPL RRTConnect motion "
+        "planning per pick (needs mujoco, ompl and mink)",
+    )
     pl.add_argument(
         "--motion-seed",
         type=_seed,
@@ -126,26 +261,81 @@ def _build_parser() -> argparse.ArgumentParser:
         "instance_seed(S, N, i); for a file from `sample --seed S --start-index 0` this is the "
         "seed the experiment and datasets use",
     )
-    pl.add_argument("--planner", default=_PS.planner, choices=PLANNERS + EXTRA_PLANNERS)
-    pl.add_argument("--replan", default=_PS.replan, choices=REPLAN_MODES)
-    _add_settings_options(pl)
-    _add_beyond_options(pl)
-    pl.add_argument("--json", action="store_true", help="one JSON line per scene")
-
-    e = sub.add_parser("experiment", help="the paper's experiment (Tables I-II) at task level")
-    e.add_argument("--task-level", action="store_true", help="motion always feasible (required)")
-    e.add_argument("--motion", default="none", choices=MOTION_MODES)
-    e.add_argument("--n-objects", type=_positive_int, nargs="+", default=[12, 16, 20])
-    e.add_argument("--instances", type=_positive_int, default=1000)
-    e.add_argument("--seed", type=_seed, default=0)
-    e.add_argument("--cases", nargs="+", default=list(CASES), choices=CASES)
-    e.add_argument(
-        "--planners", nargs="+", default=list(PLANNERS), choices=PLANNERS + EXTRA_PLANNERS
+    pl.add_argument(
+        "--planner",
+        default=_PS.planner,
+        choices=PLANNERS + EXTRA_PLANNERS,
+        help="the paper's planner, a baseline (Cases I and II only) or 'rollout' "
+        "(docs/optimal.md)",
     )
-    e.add_argument("--replan", nargs="+", default=list(REPLAN_MODES), choices=REPLAN_MODES)
-    _add_settings_options(e)
+    pl.add_argument(
+        "--replan",
+        default=_PS.replan,
+        choices=REPLAN_MODES,
+        help="proposed planner: replan after every pick, or only when the known scene changed",
+    )
+    _geometry(pl)
+    _add_beyond_options(pl)
+    pl.add_argument("--json", action="store_true", help="one JSON line per scene on stdout")
+
+    e = _add(
+        sub,
+        "experiment",
+        "the paper's experiment (Tables I-II), at task level or with motion planning",
+        "Runs the paper's experiment: for every N, case, planner and replanning mode, "
+        "--instances scenes of the seed, and prints #relocated and success rates beside the "
+        "paper's. One of --task-level or --motion ompl is required: --task-level (every "
+        "pick feasible: the batched planners, seconds for thousands of scenes) or --motion "
+        "ompl (full task and motion planning with OMPL RRTConnect, about a second per scene "
+        "and run, over --workers processes; --task-level is then not given). --replan "
+        "defaults to both modes (always, on_change); the baselines always run 'always' "
+        "and Cases I-II only.",
+        "jaxretrieve experiment --task-level --n-objects 12 16 20 --instances 1000\n"
+        "jaxretrieve experiment --motion ompl --n-objects 12 --instances 20 --json tamp.json",
+    )
+    e.add_argument(
+        "--task-level",
+        action="store_true",
+        help="task level: motion always feasible (one of --task-level or --motion ompl is "
+        "required)",
+    )
+    e.add_argument(
+        "--motion",
+        default="none",
+        choices=MOTION_MODES,
+        help="'ompl': task and motion planning with OMPL (instead of --task-level)",
+    )
+    e.add_argument(
+        "--n-objects", type=_n_objects, nargs="+", default=[12, 16, 20], help=n_help + ", each"
+    )
+    e.add_argument("--instances", type=_positive_int, default=1000, help="scenes per cell")
+    e.add_argument("--seed", type=_seed, default=0, help="scene seed in [0, 2**32)")
+    e.add_argument(
+        "--cases",
+        nargs="+",
+        default=list(CASES),
+        choices=CASES,
+        help="perception cases",
+    )
+    e.add_argument(
+        "--planners",
+        nargs="+",
+        default=list(PLANNERS),
+        choices=PLANNERS + EXTRA_PLANNERS,
+        help="planners (the baselines skip Case III: they need the target's pose)",
+    )
+    e.add_argument(
+        "--replan",
+        nargs="+",
+        default=list(REPLAN_MODES),
+        choices=REPLAN_MODES,
+        help="replanning modes of the proposed planner (both by default)",
+    )
+    _geometry(e)
     _add_beyond_options(e)
-    e.add_argument("--json", dest="json_path", default=None, help="write the rows here")
+    e.add_argument(
+        "--json", dest="json_path", default=None, help="also write the rows to this JSON file"
+    )
     e.add_argument(
         "--workers",
         type=_positive_int,
@@ -153,21 +343,38 @@ def _build_parser() -> argparse.ArgumentParser:
         help="processes for --motion ompl (results do not depend on it)",
     )
 
-    g = sub.add_parser(
-        "generate", help="generate a dataset: DIR/data/*.parquet, DIR/manifest.json, DIR/README.md"
+    g = _add(
+        sub,
+        "generate",
+        "generate a dataset: DIR/data/*.parquet, DIR/manifest.json, DIR/README.md",
+        "Generates a dataset of retrieval problems: --count scenes per N with their initial "
+        "T-graph and every (planner, case) plan, as sharded Parquet with a manifest "
+        "(parameters, checksums) and a dataset card. Rerunning the same command resumes a "
+        "killed run (finished shards are kept); one run at a time may write a folder (a "
+        "lock). Files do not depend on --workers, --batch-size, --devices or --backend.",
+        "jaxretrieve generate --n-objects 12 16 20 --count 100000 --out ds/\n"
+        "jaxretrieve dataset verify ds/",
     )
-    g.add_argument("--n-objects", type=_positive_int, nargs="+", default=[20])
+    g.add_argument("--n-objects", type=_n_objects, nargs="+", default=[20], help=n_help + ", each")
     g.add_argument("--count", type=_positive_int, default=1000, help="scenes per N")
-    g.add_argument("--case", nargs="+", default=list(CASES), choices=CASES)
+    g.add_argument(
+        "--case",
+        nargs="+",
+        default=list(CASES),
+        choices=CASES,
+        help="perception cases planned per scene",
+    )
     g.add_argument(
         "--planner",
         nargs="+",
         default=[_PS.planner],
         choices=PLANNERS,
-        help="the baselines run Cases I and II only",
+        help="planners (the baselines run Cases I and II only)",
     )
-    g.add_argument("--seed", type=_seed, default=0)
-    g.add_argument("--out", required=True, help="dataset folder (created; a rerun resumes)")
+    g.add_argument("--seed", type=_seed, default=0, help="scene seed in [0, 2**32)")
+    g.add_argument(
+        "--out", required=True, help="dataset folder (created; a rerun resumes); required"
+    )
     g.add_argument("--shard-size", type=_positive_int, default=100000, help="scenes per shard")
     g.add_argument(
         "--batch-size",
@@ -182,24 +389,72 @@ def _build_parser() -> argparse.ArgumentParser:
         help="local devices (GPUs) each batch is sharded over; default: all (does not "
         "change the files)",
     )
-    g.add_argument("--workers", type=_positive_int, default=1, help="shards computed at once")
-    g.add_argument("--backend", default="local", choices=["local", "ray"])
-    g.add_argument("--motion", default="none", choices=MOTION_MODES)
-    g.add_argument("--replan", default=_PS.replan, choices=REPLAN_MODES)
-    _add_settings_options(g)
-    g.add_argument("--no-progress", action="store_true", help="no progress bar and no summary")
+    g.add_argument(
+        "--workers",
+        type=_positive_int,
+        default=1,
+        help="shards computed at once (processes, or Ray tasks)",
+    )
+    g.add_argument(
+        "--backend",
+        default="local",
+        choices=["local", "ray"],
+        help="'local': this machine's processes; 'ray': Ray tasks (RAY_ADDRESS, or a local Ray)",
+    )
+    g.add_argument(
+        "--motion",
+        default="none",
+        choices=MOTION_MODES,
+        help="'ompl': every run planned with OMPL motion planning, trajectories stored",
+    )
+    g.add_argument(
+        "--replan",
+        default=_PS.replan,
+        choices=REPLAN_MODES,
+        help="replanning mode of the proposed planner",
+    )
+    _geometry(g)
+    g.add_argument("--no-progress", action="store_true", help="no progress output and no summary")
 
-    ds = sub.add_parser("dataset", help="dataset tools (verify)")
-    dsub = ds.add_subparsers(dest="dataset_command", required=True, parser_class=_Parser)
-    dv = dsub.add_parser("verify", help="re-check a dataset's shards: files, row counts, sha256")
+    ds = _add(
+        sub,
+        "dataset",
+        "dataset tools (verify)",
+        "Tools for dataset folders made by `generate`.",
+        "jaxretrieve dataset verify ds/",
+        cache=False,
+    )
+    dsub = ds.add_subparsers(
+        dest="dataset_command", required=True, parser_class=_Parser, metavar="TOOL"
+    )
+    dv = _add(
+        dsub,
+        "verify",
+        "re-check a dataset: files, row counts, sha256, embedded parameters, card",
+        "Re-checks a dataset folder against its manifest: every shard present with its row "
+        "count and sha256, each shard's embedded parameters equal to the manifest's, the "
+        "card's sha256, no stray files under data/. Prints OK (exit 0) or the problems, one "
+        "per line (exit 1).",
+        "jaxretrieve dataset verify ds/",
+    )
     dv.add_argument("dir", help="dataset folder")
 
     _add_optimal_parser(sub)
 
-    d = sub.add_parser("demo", help="sample, build T-graphs, plan, print a summary table")
+    d = _add(
+        sub,
+        "demo",
+        "sample, build T-graphs, plan, print a summary table",
+        "A quick look: samples --count scenes per N, builds their T-graphs with both edge "
+        "rules, runs RelocPath on the initial scene (Case I, task level) and prints "
+        "reachability, #relocated, accessible objects and T-graphs per second.",
+        "jaxretrieve demo --count 1000 --n-objects 12 16 20",
+    )
     d.add_argument("--count", type=_positive_int, default=1000, help="scenes per N")
-    d.add_argument("--n-objects", type=_positive_int, nargs="+", default=[12, 16, 20])
-    d.add_argument("--seed", type=_seed, default=0)
+    d.add_argument(
+        "--n-objects", type=_n_objects, nargs="+", default=[12, 16, 20], help=n_help + ", each"
+    )
+    d.add_argument("--seed", type=_seed, default=0, help="scene seed in [0, 2**32)")
     _add_plugin_commands(sub)
     return p
 
@@ -212,12 +467,32 @@ def _cmd_sample(args) -> None:
         raise CliError(f"--out: expected a .jsonl or .json path, got {out}")
     if out.suffix == ".json" and args.count != 1:
         raise CliError("--out: a .json file holds one scene; use .jsonl for --count > 1")
-    if not out.parent.exists():
-        raise CliError(f"--out: folder {out.parent} does not exist")
+    _check_output("--out", out)
     batch = sample_scenes(args.seed, args.count, args.n_objects, start_index=args.start_index)
     metas = [{"seed": args.seed, "index": args.start_index + i} for i in range(batch.batch_size)]
     n = write_scenes(out, batch, meta=metas)
     print(f"wrote {n} scenes (N={args.n_objects}, seed={args.seed}) to {out}", file=sys.stderr)
+
+
+def _check_output(flag: str, path) -> None:
+    """An output file can be written (checked before the work that produces it)."""
+    from ._util import output_problem
+
+    problem = output_problem(path)
+    if problem is not None:
+        raise CliError(f"{flag}: {problem}")
+
+
+def _check_unique(args) -> None:
+    """Options taking several values take each once (a repeat would duplicate rows)."""
+    for name, value in vars(args).items():
+        if isinstance(value, list):
+            seen = set()
+            for v in value:
+                if v in seen:
+                    flag = "--" + name.replace("_", "-")
+                    raise CliError(f"{flag}: {v!r} is given twice")
+                seen.add(v)
 
 
 def _plan_rows(batch, adjacency, result, edge_rule: str, case: str, motion: str):
@@ -234,7 +509,7 @@ def _plan_rows(batch, adjacency, result, edge_rule: str, case: str, motion: str)
         a[:n, n] = adj[i, :n, m]
         iu, ju = np.nonzero(np.triu(a, 1))
         yield {
-            "format": "jaxretrieve.plan/1",
+            "format": PLAN_FORMAT,
             "scene": i,
             "case": case,
             "motion": motion,
@@ -243,9 +518,9 @@ def _plan_rows(batch, adjacency, result, edge_rule: str, case: str, motion: str)
             "robot_node": n,
             "edges": [[int(x), int(y)] for x, y in zip(iu, ju, strict=True)],
             "accessible": [int(x) for x in np.flatnonzero(a[n, :n])],
+            "reachable": bool(len(seqs[i]) > 0),
             "relocations": [int(x) for x in seqs[i]],
             "n_relocated": len(seqs[i]),
-            "success": bool(len(seqs[i]) > 0),
         }
 
 
@@ -283,6 +558,7 @@ def _cmd_plan(args) -> None:
     rows = _plan_rows(batch, adjacency, result, args.edge_rule, args.case, args.motion)
     if args.motion == "ompl":
         from .motion._tamp import instance_seed, plan_with_motion, trajectory_to_json
+    retrieved = 0
     for i, row in enumerate(rows):
         if args.motion == "ompl":
             motion_seed = instance_seed(args.motion_seed, row["n_objects"], i)
@@ -296,10 +572,10 @@ def _cmd_plan(args) -> None:
             {
                 "planner": args.planner,
                 "replan": args.replan,
-                "executed": run.executed,
+                "executed": [int(x) for x in run.executed],
                 "n_executed": run.n_relocated,
-                "executed_success": run.success,
-                "failure_reason": run.reason,
+                "success": bool(run.success),
+                "reason": run.reason,
                 "events": [e.to_json() for e in run.events],
             }
         )
@@ -313,14 +589,12 @@ def _cmd_plan(args) -> None:
                 f"relocate: {seq}; executed ({args.planner}, case {args.case}): {ex} "
                 f"{'success' if run.success else 'FAILED: ' + run.reason}\n"
             )
-
-
-def _progress_bar(label: str):
-    """A progress bar when stderr is a terminal, else None (plain lines are printed)."""
-    from ._util import Progress
-
-    bar = Progress(label)
-    return bar if bar.shown else None
+        retrieved += bool(run.success)
+    print(
+        f"jaxretrieve: {retrieved} / {batch.batch_size} retrieved ({args.planner}, case "
+        f"{args.case}, replan {args.replan}, motion {args.motion})",
+        file=sys.stderr,
+    )
 
 
 def _cmd_experiment(args) -> None:
@@ -330,36 +604,43 @@ def _cmd_experiment(args) -> None:
         raise CliError("--task-level and --motion ompl exclude each other")
     from .experiments import EXPERIMENT_FORMAT, format_table, run_task_level_experiment
 
+    _check_fit(args.n_objects)
+    if args.json_path:
+        _check_output("--json", args.json_path)
+
     base = _planner_settings(args, fallback=_fallback(args))
 
-    def progress(row):
-        print(
-            f"  done: case {row['case']} {row['planner']} ({row['replan']}) N={row['n_objects']}"
-            f" in {row['mean_time_s'] * row['instances']:.1f} s",
-            file=sys.stderr,
-            flush=True,
-        )
+    from ._util import Progress
 
     t0 = time.perf_counter()
     if args.motion == "ompl":
         from .experiments import run_tamp_experiment
 
-        bar = _progress_bar("TAMP instances")
-
-        def tick(done, total):
-            if bar is not None:
-                bar.update(total, done)
-            elif done % 10 == 0 or done == total:
-                print(
-                    f"  {done}/{total} instances, {time.perf_counter() - t0:.0f} s",
-                    file=sys.stderr,
-                    flush=True,
-                )
-
         rows = []
-        for j, mode in enumerate(args.replan):
-            planners = args.planners if j == 0 else [p for p in args.planners if p == "proposed"]
-            if planners:
+        modes = [
+            (mode, args.planners if j == 0 else [p for p in args.planners if p == "proposed"])
+            for j, mode in enumerate(args.replan)
+        ]
+        modes = [(mode, planners) for mode, planners in modes if planners]
+        with Progress("TAMP", 0) as bar:
+            for j, (mode, planners) in enumerate(modes):
+                total = args.instances * sum(
+                    1
+                    for _ in args.n_objects
+                    for c in args.cases
+                    for p in planners
+                    if p == "proposed" or c != "III"
+                )
+                label = f"TAMP {j + 1}/{len(modes)} (replan {mode}, {', '.join(planners)})"
+                bar.phase(f"{label}: starting {args.workers} worker(s), compiling", total)
+                started = []
+
+                def tick(done, total, label=label, started=started):
+                    if not started:
+                        started.append(True)
+                        bar.phase(label, total, 0)
+                    bar.update(done, total)
+
                 rows += run_tamp_experiment(
                     args.n_objects,
                     args.instances,
@@ -371,21 +652,37 @@ def _cmd_experiment(args) -> None:
                     workers=args.workers,
                     progress=tick,
                 )
-        if bar is not None:
-            bar.close()
         what = "TAMP experiment (OMPL RRTConnect motion planning)"
     else:
-        rows = run_task_level_experiment(
-            args.n_objects,
-            args.instances,
-            args.seed,
-            args.cases,
-            args.planners,
-            args.replan,
-            base,
-            progress=progress,
-            oracle=args.oracle,
+        cells = sum(
+            len(args.replan) if p == "proposed" else 1
+            for _ in args.n_objects
+            for c in args.cases
+            for p in args.planners
+            if p == "proposed" or c != "III"
         )
+        with Progress("task-level experiment", cells, unit="cells") as bar:
+
+            def progress(row):
+                print(
+                    f"  done: case {row['case']} {row['planner']} ({row['replan']}) "
+                    f"N={row['n_objects']} in {row['mean_time_s'] * row['instances']:.1f} s",
+                    file=sys.stderr,
+                    flush=True,
+                )
+                bar.advance(1)
+
+            rows = run_task_level_experiment(
+                args.n_objects,
+                args.instances,
+                args.seed,
+                args.cases,
+                args.planners,
+                args.replan,
+                base,
+                progress=progress,
+                oracle=args.oracle,
+            )
         what = "Task-level experiment (motion " + (
             "always feasible)" if args.oracle != "planar" else "oracle: planar reachability)"
         )
@@ -448,10 +745,25 @@ def _cmd_generate(args) -> None:
         )
     except ImportError as exc:
         raise CliError(str(exc)) from None
+    # A resumed folder may still hold something that fails verify (e.g. a stray file in data/).
+    from .datasets._dataset import verify
+
+    problems = verify(args.out)
+    if problems:
+        for problem in problems:
+            print(f"{args.out}: {problem}", file=sys.stderr)
+        print(
+            f"jaxretrieve: {args.out}: the shards are written but the folder does not verify "
+            f"({len(problems)} problem(s) above)",
+            file=sys.stderr,
+        )
+        return 1
+    return 0
 
 
 def _cmd_dataset(args) -> int:
-    from .datasets._dataset import _open_dir, verify
+    from .datasets._loading import verify
+    from .datasets._manifest import _open_dir
 
     problems = verify(args.dir)
     if problems:
@@ -472,6 +784,7 @@ def _cmd_demo(args) -> None:
 
     from . import relocpath, sample_scenes, tgraph
 
+    _check_fit(args.n_objects)
     header = (
         f"{'N':>3} {'rule':>6} {'scenes':>7} {'reachable':>10} {'#relocated':>14} "
         f"{'accessible':>11} {'graphs/s':>10}"
@@ -593,10 +906,49 @@ def _cmd_optimal(args) -> None:
             sys.stdout.write(f"scene {i}: N={scenes[i].n_objects} minimum: {what}\n")
 
 
+COMPILE_CACHE_MIN_COMPILE_S = 0.2
+"""Compilations at least this long are kept in the persistent cache (JAX's default is 1 s; the
+planners compile many kernels of 0.2-1 s each)."""
+
+
+def compile_cache_dir() -> Path:
+    """The CLI's JAX compilation cache: $XDG_CACHE_HOME/jaxretrieve/jax (~/.cache/...)."""
+    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    return Path(base) / "jaxretrieve" / "jax"
+
+
+def _enable_compile_cache(args) -> str | None:
+    """Points JAX's persistent compilation cache at `compile_cache_dir()` (this process and,
+    through the environment, the worker processes it starts), unless the user opted out
+    (--no-compile-cache, JAXRETRIEVE_NO_COMPILE_CACHE=1) or configured a cache already. Only
+    the CLI does this; `import jaxretrieve` leaves JAX's configuration alone. Returns the
+    folder in use, or None."""
+    import jax
+
+    if getattr(args, "no_compile_cache", False) or os.environ.get(
+        "JAXRETRIEVE_NO_COMPILE_CACHE", ""
+    ) not in ("", "0"):
+        return None
+    if jax.config.jax_compilation_cache_dir:  # the user's own setting (JAX_COMPILATION_CACHE_DIR)
+        return jax.config.jax_compilation_cache_dir
+    folder = compile_cache_dir()
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except OSError:
+        return None  # no writable cache folder: compile as without a cache
+    jax.config.update("jax_compilation_cache_dir", str(folder))
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", COMPILE_CACHE_MIN_COMPILE_S)
+    os.environ["JAX_COMPILATION_CACHE_DIR"] = str(folder)
+    os.environ["JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS"] = str(COMPILE_CACHE_MIN_COMPILE_S)
+    return str(folder)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = _build_parser()
     try:
         args = parser.parse_args(argv)
+        _check_unique(args)
+        _enable_compile_cache(args)
         core = {
             "sample": _cmd_sample,
             "plan": _cmd_plan,
@@ -617,6 +969,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("jaxretrieve: interrupted", file=sys.stderr)
         return 130
+    except SystemExit as exc:  # --help, --version
+        return exc.code if isinstance(exc.code, int) else 0
     return rc if isinstance(rc, int) else 0
 
 

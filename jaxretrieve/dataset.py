@@ -16,8 +16,10 @@ from .datasets._dataset import CARD_NAME as CARD_NAME
 from .datasets._dataset import COLUMNS as COLUMNS
 from .datasets._dataset import DATA_DIR as DATA_DIR
 from .datasets._dataset import DATASET_FORMAT as DATASET_FORMAT
+from .datasets._dataset import LOCK_NAME as LOCK_NAME
 from .datasets._dataset import MANIFEST_NAME as MANIFEST_NAME
 from .datasets._dataset import PARQUET_OPTIONS as PARQUET_OPTIONS
+from .datasets._dataset import FolderLockedError as FolderLockedError
 from .datasets._dataset import GenerateSpec as GenerateSpec
 from .datasets._dataset import GenerateSummary as GenerateSummary
 from .datasets._dataset import dataset_card as dataset_card
@@ -34,8 +36,10 @@ __all__ = [
     "COLUMNS",
     "DATA_DIR",
     "DATASET_FORMAT",
+    "LOCK_NAME",
     "MANIFEST_NAME",
     "PARQUET_OPTIONS",
+    "FolderLockedError",
     "GenerateSpec",
     "GenerateSummary",
     "dataset_card",

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -249,7 +250,7 @@ def test_subprocess_errors_are_one_line(tmp_path, argv, needle):
 
 
 def _check_plan_row(row: dict, i: int, target: int, n: int = 12) -> None:
-    assert row["format"] == "jaxretrieve.plan/1"
+    assert row["format"] == "jaxretrieve.plan/2"
     assert row["scene"] == i
     assert row["n_objects"] == n and row["robot_node"] == n
     assert row["case"] == "I" and row["motion"] == "none"
@@ -264,8 +265,13 @@ def _check_plan_row(row: dict, i: int, target: int, n: int = 12) -> None:
     assert row["accessible"] == sorted(j for j in range(n) if (j, n) in es)
     rel = row["relocations"]
     assert row["n_relocated"] == len(rel)
-    assert row["success"] == (len(rel) > 0)
-    if row["success"]:
+    assert row["reachable"] == (len(rel) > 0)
+    assert "executed_success" not in row and "failure_reason" not in row
+    ex = row["executed"]
+    assert row["n_executed"] == len(ex)
+    assert row["success"] == (bool(ex) and ex[-1] == target)
+    assert (row["reason"] == "") == row["success"]
+    if row["reachable"]:
         assert rel[-1] == target
         assert rel[0] in row["accessible"]
         assert len(set(rel)) == len(rel) and all(0 <= k < n for k in rel)
@@ -289,7 +295,9 @@ def test_plan_json_lines(scene_file, capsys, rule):
         want = [[int(a), int(b)] for a, b in zip(*np.nonzero(np.triu(adj[i], 1)), strict=True)]
         assert row["edges"] == want, f"scene {i}: edges differ from tgraph"
     if rule == "vfh":
-        assert any(r["success"] for r in rows)
+        assert any(r["reachable"] for r in rows)
+    n_ok = sum(r["success"] for r in rows)
+    assert err.splitlines()[-1].startswith(f"jaxretrieve: {n_ok} / 10 retrieved (proposed"), err
 
 
 def test_plan_text_output(scene_file, capsys):
@@ -311,7 +319,9 @@ def test_plan_single_json_scene(tmp_path, capsys):
     row = json.loads(line)
     _check_plan_row(row, 0, target=1, n=2)
     # Two well separated objects, both in front of the robot: the target is reachable directly.
-    assert row["success"] and row["relocations"][-1] == 1
+    assert row["reachable"] and row["relocations"] == [1]
+    assert row["success"] and row["executed"] == [1] and row["reason"] == ""
+    assert err == "jaxretrieve: 1 / 1 retrieved (proposed, case I, replan always, motion none)\n"
 
 
 def test_demo_runs(capsys):
@@ -337,7 +347,7 @@ def test_plan_cases_and_planners(scene_file, capsys, case, planner):
         assert (row["planner"], row["case"], row["replan"]) == (planner, case, "always")
         ex = row["executed"]
         assert row["n_executed"] == len(ex) and len(set(ex)) == len(ex)
-        assert row["executed_success"] == (bool(ex) and ex[-1] == s.target)
+        assert row["success"] == (bool(ex) and ex[-1] == s.target)
         removed = [e["objects"][0] for e in row["events"] if e["kind"] == "removed"]
         assert removed == ex
         kinds = {e["kind"] for e in row["events"]}
@@ -348,7 +358,7 @@ def test_plan_on_change_follows_the_initial_path(scene_file, capsys):
     rc, out, err = run_main(capsys, "plan", scene_file, "--json", "--replan", "on_change")
     assert rc == 0, err
     for row in (json.loads(x) for x in out.splitlines()):
-        if row["executed_success"]:
+        if row["success"]:
             assert row["executed"] == row["relocations"]
 
 
@@ -384,3 +394,229 @@ def test_experiment_task_level(tmp_path, capsys):
 def test_experiment_needs_task_level(capsys):
     rc, out, err = run_main(capsys, "experiment", "--instances", 4)
     assert_one_line_error(rc, err, "task-level")
+
+
+# ----------------------------------------------------------------------------------------------
+# Sizes past the documented limits: one line, exit 2, before any work (issue 12, items 3-4)
+# ----------------------------------------------------------------------------------------------
+
+
+def _scene_text(**edit) -> str:
+    obj = _valid_obj()
+    obj.update(edit)
+    return json.dumps(obj)
+
+
+def _limit_inputs(tmp: Path) -> list[tuple[list[str], str]]:
+    """(argv, needle) of inputs past a limit; the files are written into `tmp`."""
+    deep = tmp / "deep.json"
+    deep.write_text("[" * 100_000 + "]" * 100_000)
+    deep_line = tmp / "deep.jsonl"
+    deep_line.write_text(_scene_text() + "\n" + '{"a":' * 100_000 + "1" + "}" * 100_000 + "\n")
+    # 10^6 objects (45 MB): refused by size before parsing; 300 objects: by count.
+    obj = '{"xy":[0.1,0.1],"radius":0.01,"height":0.05}'
+    text = _scene_text(objects=[])
+    many, many_line, some = tmp / "many.json", tmp / "many.jsonl", tmp / "some.jsonl"
+    many.write_text(text.replace('"objects": []', '"objects": [' + ",".join([obj] * 10**6) + "]"))
+    many_line.write_text(many.read_text() + "\n")
+    some.write_text(text.replace('"objects": []', '"objects": [' + ",".join([obj] * 300) + "]"))
+    files = []
+    for name, width in (("huge", 1e30), ("big", 1e6)):
+        f = tmp / f"{name}.json"
+        f.write_text(_scene_text(shelf={"width": width, "depth": width, "height": 0.45}))
+        files.append(f)
+    out = str(tmp / "o.jsonl")
+    return [
+        (["plan", str(deep)], "nested too deeply"),
+        (["plan", str(deep_line)], "deep.jsonl:2: invalid JSON (nested too deeply)"),
+        (["plan", str(many)], "exceed the limit of 16777216 for a .json scene file"),
+        (["plan", str(many_line)], "many.jsonl:1: a line of"),
+        (["plan", str(some)], "some.jsonl:1: objects: 300 objects exceed the limit of 256"),
+        (["plan", str(files[0])], "exceeds the limit of 2.0 m"),
+        (["plan", str(files[1])], "exceeds the limit of 2.0 m"),
+        (["sample", "--n-objects", "1000000", "--out", out], "limit of 256"),
+        (["sample", "--n-objects", "200", "--out", out], "at most 187 by area"),
+        (["demo", "--n-objects", "12", "1000000"], "limit of 256"),
+        (["demo", "--n-objects", "12", "200"], "at most 187"),
+        (["experiment", "--task-level", "--n-objects", "1000000"], "limit of 256"),
+        (["experiment", "--task-level", "--n-objects", "12", "190"], "at most 187"),
+        (["generate", "--n-objects", "1000000", "--out", str(tmp / "g")], "limit of 256"),
+        (["generate", "--n-objects", "200", "--out", str(tmp / "g")], "at most 187"),
+        (["generate", "--count", str(10**12), "--out", str(tmp / "g")], "MAX_COUNT"),
+        (["generate", "--shard-size", "1", "--out", str(tmp / "g")], "MAX_SHARDS"),
+    ]
+
+
+def test_sizes_past_the_limits_are_one_line_errors(tmp_path, capsys):
+    for argv, needle in _limit_inputs(tmp_path):
+        if "--shard-size" in argv:
+            argv = [*argv, "--count", "200000"]
+        rc, out, err = run_main(capsys, *argv)
+        assert_one_line_error(rc, err, needle)
+        assert out == "", (argv, out)
+    assert not (tmp_path / "g").exists() and not (tmp_path / "o.jsonl").exists()
+
+
+@pytest.mark.slow
+def test_sizes_past_the_limits_as_a_user_runs_them(tmp_path):
+    """The same inputs through the entry point: no traceback, none runs for 10 s."""
+    for argv, needle in _limit_inputs(tmp_path):
+        if "--shard-size" in argv:
+            argv = [*argv, "--count", "200000"]
+        proc = subprocess.run(
+            [PYTHON, "-m", "jaxretrieve.cli", *argv],
+            capture_output=True,
+            text=True,
+            timeout=10,
+            cwd=REPO,
+        )
+        assert proc.returncode == 2 and "Traceback" not in proc.stderr, (argv, proc.stderr)
+        assert needle in proc.stderr and len(proc.stderr.splitlines()) == 1, proc.stderr
+
+
+# ----------------------------------------------------------------------------------------------
+# Failures caught before the work, right messages for odd paths (issue 12, item 6)
+# ----------------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    "argv, needle",
+    [
+        (["experiment", "--task-level", "--json", "{tmp}/missing/x.json"], "does not exist"),
+        (["experiment", "--task-level", "--json", "/dev/null"], "a character device"),
+        (["experiment", "--task-level", "--json", "{tmp}"], "a folder, not a regular file"),
+        (["experiment", "--task-level", "--n-objects", "12", "12"], "--n-objects: 12 is given"),
+        (["experiment", "--task-level", "--cases", "I", "I"], "--cases: 'I' is given twice"),
+        (["experiment", "--task-level", "--planners", "vfh", "vfh"], "--planners: 'vfh'"),
+        (["experiment", "--task-level", "--replan", "always", "always"], "--replan: 'always'"),
+        (["demo", "--n-objects", "12", "12"], "--n-objects: 12 is given twice"),
+        (["generate", "--case", "I", "I", "--out", "{tmp}/g"], "--case: 'I' is given twice"),
+        (["generate", "--planner", "vfh", "vfh", "--out", "{tmp}/g"], "--planner: 'vfh'"),
+        (["sample", "--out", "{tmp}/loop.jsonl"], "a symlink loop"),
+        (["plan", "{tmp}/fifo.jsonl"], "a FIFO (named pipe), not a scene file"),
+        (["plan", "/dev/null"], "a character device, not a scene file"),
+        (["plan", "{tmp}/loop.jsonl"], "a symlink loop"),
+        (["plan", "{tmp}/dangling.jsonl"], "a dangling symlink"),
+        (["dataset", "verify", "{tmp}/loop.jsonl"], "a symlink loop"),
+        (["dataset", "verify", "{tmp}/fifo.jsonl"], "a FIFO (named pipe), not a folder"),
+        (["generate", "--out", "{tmp}/fifo.jsonl"], "a FIFO (named pipe), not a folder"),
+    ],
+)
+def test_checked_before_the_work(tmp_path, capsys, argv, needle):
+    os.mkfifo(tmp_path / "fifo.jsonl")
+    os.symlink(tmp_path / "loop.jsonl", tmp_path / "loop.jsonl")
+    os.symlink(tmp_path / "nowhere", tmp_path / "dangling.jsonl")
+    before = sorted(p.name for p in tmp_path.iterdir())
+    rc, out, err = run_main(capsys, *[a.replace("{tmp}", str(tmp_path)) for a in argv])
+    assert_one_line_error(rc, err, needle)
+    assert out == ""  # nothing ran
+    assert sorted(p.name for p in tmp_path.iterdir()) == before
+    assert Path("/dev/null").is_char_device()
+
+
+def test_out_through_a_symlink_writes_the_target(tmp_path, capsys):
+    (tmp_path / "real").mkdir()
+    target = tmp_path / "real" / "s.jsonl"
+    target.write_text("old\n")
+    link = tmp_path / "link.jsonl"
+    link.symlink_to(target)
+    rc, _, err = run_main(capsys, "sample", "--n-objects", 12, "--count", 10, "--out", link)
+    assert rc == 0, err
+    assert link.is_symlink() and os.readlink(link) == str(target)
+    assert len(target.read_text().splitlines()) == 10
+    assert sorted(p.name for p in (tmp_path / "real").iterdir()) == ["s.jsonl"]
+
+
+# ----------------------------------------------------------------------------------------------
+# Help (issue 12, item 8)
+# ----------------------------------------------------------------------------------------------
+
+
+def _subparsers(parser, path=("jaxretrieve",)):
+    import argparse
+
+    yield path, parser
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            for name, sub in action.choices.items():
+                yield from _subparsers(sub, (*path, name))
+
+
+def test_every_command_and_option_explains_itself(capsys):
+    import argparse
+
+    from jaxretrieve.cli import _build_parser
+
+    core = {"sample", "plan", "experiment", "generate", "dataset", "verify", "demo"}
+    # The core commands (plugins' commands are their packages' to test).
+    commands = [(p, c) for p, c in _subparsers(_build_parser()) if len(p) == 1 or p[-1] in core]
+    assert {p[-1] for p, _ in commands} >= {"sample", "plan", "experiment", "generate", "demo"}
+    for path, parser in commands:
+        where = " ".join(path)
+        assert parser.description and len(parser.description) > 40, where
+        assert parser.epilog and parser.epilog.startswith("example:\n  jaxretrieve"), where
+        text = parser.format_help()
+        for action in parser._actions:
+            if isinstance(action, (argparse._HelpAction, argparse._SubParsersAction)):
+                continue
+            name = action.option_strings[-1] if action.option_strings else action.dest
+            assert action.help and len(action.help) > 10, f"{where} {name}: no help text"
+            shown = action.option_strings and action.default not in (None, argparse.SUPPRESS)
+            if shown and not isinstance(action, argparse._VersionAction):
+                assert f"(default: {action.default})" in " ".join(text.split()), (where, name)
+    rc, out, _ = run_main(capsys, "--version")
+    assert rc == 0 and out.strip() == f"jaxretrieve {jaxretrieve.__version__}"
+    rc, out, _ = run_main(capsys, "experiment", "--help")
+    flat = " ".join(out.split())
+    assert rc == 0 and "--replan defaults to both modes (always, on_change)" in flat
+    assert "One of --task-level or --motion ompl is required" in flat
+
+
+# ----------------------------------------------------------------------------------------------
+# Persistent compilation cache (issue 12, item 10)
+# ----------------------------------------------------------------------------------------------
+
+
+def test_cli_enables_the_compile_cache_unless_asked_not_to(tmp_path, capsys, monkeypatch):
+    import jax
+
+    assert jax.config.jax_compilation_cache_dir is None  # import jaxretrieve leaves it alone
+    calls = []
+    monkeypatch.setattr(jax.config, "update", lambda k, v: calls.append((k, v)))
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "cache"))
+    for name in ("JAX_COMPILATION_CACHE_DIR", "JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS"):
+        monkeypatch.setenv(name, "")  # restored (unset) after the test
+    want = str(tmp_path / "cache" / "jaxretrieve" / "jax")
+    missing = str(tmp_path / "nope.jsonl")  # plan fails after the set-up: nothing compiles
+    for env, argv in (
+        ("1", ["plan", missing]),
+        ("", ["--no-compile-cache", "plan", missing]),
+        ("", ["plan", "--no-compile-cache", missing]),
+    ):
+        monkeypatch.setenv("JAXRETRIEVE_NO_COMPILE_CACHE", env)
+        assert run_main(capsys, *argv)[0] == 2
+        assert calls == [] and not Path(want).exists(), argv
+    assert run_main(capsys, "plan", missing)[0] == 2
+    assert ("jax_compilation_cache_dir", want) in calls
+    assert ("jax_persistent_cache_min_compile_time_secs", 0.2) in calls
+    assert os.environ["JAX_COMPILATION_CACHE_DIR"] == want  # for the worker processes
+    assert Path(want).is_dir()
+
+
+def test_bench_entry_point_runs_every_benchmark():
+    """`python -m bench NAME` knows every bench module with a main() (README runs them)."""
+    import ast
+
+    tree = ast.parse((REPO / "bench" / "__main__.py").read_text())
+    names = next(
+        {k.value: v.value for k, v in zip(n.value.keys, n.value.values, strict=True)}
+        for n in ast.walk(tree)
+        if isinstance(n, ast.Assign) and getattr(n.targets[0], "id", "") == "names"
+    )
+    modules = {
+        f"bench.{p.stem}"
+        for p in (REPO / "bench").glob("*.py")
+        if not p.stem.startswith("_") and "\ndef main(" in p.read_text()
+    }
+    assert set(names.values()) == modules
+    assert all(names[k] == f"bench.{k}" for k in names)

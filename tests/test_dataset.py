@@ -69,7 +69,7 @@ def local150(tmp_path_factory) -> Path:
 
 def test_schema_round_trip(ref):
     man = json.loads((ref / "manifest.json").read_text())
-    assert man["format"] == ds.DATASET_FORMAT == "jaxretrieve.dataset/2"
+    assert man["format"] == ds.DATASET_FORMAT == "jaxretrieve.dataset/3"
     assert man["complete"] is True and man["jaxretrieve_version"] == jr.__version__
     p = man["parameters"]
     assert (p["n_objects"], p["count"], p["seed"], p["shard_size"]) == ([N], COUNT, 0, 100)
@@ -272,7 +272,40 @@ def test_kill_and_resume_gives_identical_files(tmp_path):
         stderr=subprocess.PIPE,
     )
     deadline = time.monotonic() + 300
+    lock = killed / ds.LOCK_NAME
     try:
+        # A second writer (another seed) while the first holds the folder's lock: refused with
+        # exit 2 naming the holder; the first is stopped meanwhile, so it surely holds the lock.
+        while time.monotonic() < deadline and proc.poll() is None:
+            if lock.is_file() and f'"pid": {proc.pid}' in lock.read_text():
+                break
+            time.sleep(0.005)
+        assert proc.poll() is None, proc.stderr.read().decode()
+        proc.send_signal(signal.SIGSTOP)
+        before = files_of(killed)
+        t0 = time.monotonic()
+        second = subprocess.run(
+            [
+                PYTHON,
+                "-m",
+                "jaxretrieve.cli",
+                *argv[:-2],
+                "4",
+                "--no-progress",
+                "--out",
+                str(killed),
+            ],
+            cwd=REPO,
+            capture_output=True,
+            text=True,
+            timeout=120,
+        )
+        print(f"second writer refused after {time.monotonic() - t0:.2f} s (start-up included)")
+        proc.send_signal(signal.SIGCONT)
+        assert second.returncode == 2, second.stderr
+        assert "Traceback" not in second.stderr and len(second.stderr.splitlines()) == 1
+        assert "another run is writing" in second.stderr and f"pid {proc.pid}" in second.stderr
+        assert files_of(killed) == before  # nothing touched, its temporary files included
         while time.monotonic() < deadline and proc.poll() is None:
             if killed.is_dir() and any(killed.glob("data/n12-shard*.parquet")):
                 break
@@ -297,10 +330,42 @@ def test_kill_and_resume_gives_identical_files(tmp_path):
         man = json.loads((killed / "manifest.json").read_text())
         if not man["complete"]:  # killed mid-run: verify says so
             assert any("not complete" in p for p in ds.verify(killed))
-    assert main([*argv, "--out", str(killed)]) == 0  # resume
+    if was_running:  # the lock file of the killed run is left: the kernel released its lock
+        assert f'"pid": {proc.pid}' in lock.read_text()
+    assert main([*argv, "--out", str(killed)]) == 0  # resume: takes the stale lock over
     assert main([*argv, "--out", str(fresh)]) == 0  # uninterrupted
+    assert not lock.exists()
     assert_same_bytes(killed, fresh)
     assert ds.verify(killed) == []
+
+
+def test_second_writer_is_refused_and_keeps_the_holders_temporary_files(tmp_path, capsys):
+    out = tmp_path / "busy"
+    (out / "data").mkdir(parents=True)
+    tmp = out / "data" / ".n12-shard00000.parquet.abc123.tmp"  # the holder's half-written shard
+    tmp.write_bytes(b"half")
+    holder = dsmod._FolderLock()
+    holder.acquire(out, created=False)  # another open file description: flock conflicts
+    try:
+        info = json.loads((out / ds.LOCK_NAME).read_text())
+        assert info["pid"] == os.getpid() and info["host"] and info["started"]
+        with pytest.raises(
+            ds.FolderLockedError, match=rf"another run is writing.*pid {os.getpid()}"
+        ):
+            ds.generate(out, cases=("I",), shard_size=100, **KW)
+        argv = ["generate", "--n-objects", str(N), "--count", "10", "--out", str(out)]
+        assert main([*argv, "--no-progress"]) == 2
+        err = capsys.readouterr().err
+        assert len(err.splitlines()) == 1 and f"pid {os.getpid()}" in err, err
+        assert tmp.read_bytes() == b"half" and not (out / "manifest.json").exists()
+    finally:
+        holder.release()
+    assert not (out / ds.LOCK_NAME).exists()
+    # A lock file left by a dead run (no flock held): taken over, the temporary file removed.
+    (out / ds.LOCK_NAME).write_text(json.dumps({"pid": 2**22 + 7, "host": "gone"}))
+    ds.generate(out, cases=("I",), shard_size=100, **{**KW, "count": 100, "progress": True})
+    assert "took over the lock" in capsys.readouterr().err
+    assert not tmp.exists() and not (out / ds.LOCK_NAME).exists() and ds.verify(out) == []
 
 
 def test_refuses_mismatched_parameters(ref, tmp_path, capsys):
@@ -391,6 +456,96 @@ def test_verify_catches_corruption_and_missing_shard(ref, tmp_path, capsys):
     assert_same_bytes(d, ref)
 
 
+def _edit_manifest(src: Path, dst: Path, edit) -> Path:
+    shutil.copytree(src, dst)
+    man = json.loads((dst / "manifest.json").read_text())
+    edit(man)
+    (dst / "manifest.json").write_text(json.dumps(man))
+    return dst
+
+
+@pytest.mark.parametrize(
+    "edit, needle",
+    [
+        (lambda m: m["parameters"].update(shard_size=0), "shard_size: expected an integer"),
+        (lambda m: m["parameters"].update(count=10**12), "count: expected an integer in [1, "),
+        (lambda m: m["parameters"].update(count=2**30, shard_size=1), "MAX_SHARDS"),
+        (lambda m: m["parameters"].update(n_objects=[10**6]), "n_objects: expected integers"),
+        (lambda m: m["parameters"].update(seed="0"), "seed: expected an integer"),
+        (lambda m: m["shards"][0].update(file=["data", "x"]), "file: expected a string"),
+        (lambda m: m["shards"][0].update(rows=100.0), "rows: expected an integer"),
+        (lambda m: m["shards"][0].update(rows=True), "rows: expected an integer"),
+        (lambda m: m["shards"][0].update(rows=10**15), "rows: expected an integer"),
+        (lambda m: m["shards"][0].update(sha256=None), "sha256: expected 64 hex digits"),
+        (lambda m: m["shards"].append(dict(m["shards"][0])), "shards: 4 entries for 3 shards"),
+        (lambda m: m["shards"].__setitem__(1, dict(m["shards"][0])), "is listed twice"),
+        (lambda m: m["shards"].__setitem__(0, [1]), "expected JSON objects"),
+    ],
+)
+def test_malformed_manifest_is_one_line_in_verify_and_resume(ref, tmp_path, capsys, edit, needle):
+    d = _edit_manifest(ref, tmp_path / "d", edit)
+    before = files_of(d)
+    assert main(["dataset", "verify", str(d)]) == 2
+    err = capsys.readouterr().err
+    assert len(err.splitlines()) == 1 and "malformed manifest" in err and needle in err, err
+    argv = ["generate", "--n-objects", str(N), "--count", str(COUNT), "--case", "I", "II"]
+    assert main([*argv, "--shard-size", "100", "--out", str(d), "--no-progress"]) == 2
+    err = capsys.readouterr().err
+    assert len(err.splitlines()) == 1 and needle in err, err
+    assert files_of(d) == before
+
+
+def test_tampered_manifest_or_card_fails_verify_and_resume(ref, tmp_path, capsys):
+    argv = ["generate", "--n-objects", str(N), "--count", str(COUNT), "--shard-size", "100"]
+    argv += ["--no-progress"]
+    # parameters.seed edited (the shard checksums still match): verify fails, resume refuses.
+    d = _edit_manifest(ref, tmp_path / "seed", lambda m: m["parameters"].update(seed=7))
+    problems = ds.verify(d)
+    assert len(problems) == 3 and all("seed 0 != 7" in p for p in problems), problems
+    assert "embedded metadata disagrees with the manifest" in problems[0]
+    assert main(["dataset", "verify", str(d)]) == 1
+    assert "seed 0 != 7" in capsys.readouterr().out
+    before = files_of(d)
+    rc = main([*argv, "--case", "I", "II", "--seed", "7", "--out", str(d)])
+    err = capsys.readouterr().err
+    assert rc == 2 and len(err.splitlines()) == 1 and "seed 0 != 7" in err, err
+    assert files_of(d) == before
+    with pytest.raises(ValueError, match="does not verify"):
+        ds.load(d)
+    # cases edited: the runs' columns and embedded parameters disagree.
+    d = _edit_manifest(
+        ref,
+        tmp_path / "cases",
+        lambda m: m["parameters"].update(cases=["I"], runs=[["proposed", "I"]]),
+    )
+    problems = ds.verify(d)
+    assert problems and all("cases ['I', 'II'] != ['I']" in p for p in problems), problems
+    assert any("columns" in p for p in problems)
+    assert main([*argv, "--case", "I", "--out", str(d)]) == 2
+    assert "cases" in capsys.readouterr().err
+    # The card edited: its checksum in the manifest catches it; a rerun restores it.
+    d = tmp_path / "card"
+    shutil.copytree(ref, d)
+    (d / "README.md").write_text((d / "README.md").read_text().replace("seed 0", "seed 7"))
+    (problem,) = ds.verify(d)
+    assert problem.startswith("README.md: checksum mismatch"), problem
+    assert main([*argv, "--case", "I", "II", "--out", str(d)]) == 0
+    assert ds.verify(d) == []
+    assert_same_bytes(d, ref)
+
+
+def test_resume_of_a_folder_that_still_fails_verify_exits_1(ref, tmp_path, capsys):
+    d = tmp_path / "stray"
+    shutil.copytree(ref, d)
+    (d / "data" / "notes.txt").write_text("readers of data/ would read this")
+    argv = ["generate", "--n-objects", str(N), "--count", str(COUNT), "--shard-size", "100"]
+    assert main([*argv, "--case", "I", "II", "--no-progress", "--out", str(d)]) == 1
+    err = capsys.readouterr().err
+    assert "data/notes.txt: unexpected file" in err and "does not verify" in err, err
+    (d / "data" / "notes.txt").unlink()
+    assert main([*argv, "--case", "I", "II", "--no-progress", "--out", str(d)]) == 0
+
+
 def test_write_error_names_the_shard_and_keeps_finished_ones(tmp_path, monkeypatch, capsys):
     out, fresh = tmp_path / "full", tmp_path / "fresh"
     real = dsmod._write_shard
@@ -415,6 +570,8 @@ def test_write_error_names_the_shard_and_keeps_finished_ones(tmp_path, monkeypat
     assert (summary.shards_skipped, summary.shards_written, summary.instances) == (1, 2, 200)
     err = capsys.readouterr().err
     assert "instances/s" in err and "1 complete shard(s)" in err, err
+    # stderr is not a terminal: plain progress lines, the last one at the end.
+    assert "  generate: 300/300 instances (100%)" in err, err
     ds.generate(fresh, cases=("I",), shard_size=100, **KW)
     assert_same_bytes(out, fresh)
     assert capsys.readouterr().err == ""  # progress=False: silent
@@ -524,7 +681,12 @@ def test_crowded_distribution_fails_with_the_sampler_message(tmp_path):
     crowded = jr.SceneDistribution(shelf_size=(0.2, 0.15, 0.45), max_rounds=4)
     with pytest.raises(ValueError, match="could not place 12 objects in scene 0"):
         ds.generate(tmp_path / "c", cases=("I",), shard_size=100, distribution=crowded, **KW)
-    assert not list((tmp_path / "c" / "data").iterdir())
+    assert not (tmp_path / "c").exists()  # the first shard never finished: nothing is left
+    # Into an existing (empty) folder: the folder stays, empty.
+    (tmp_path / "d").mkdir()
+    with pytest.raises(ValueError, match="could not place 12 objects"):
+        ds.generate(tmp_path / "d", cases=("I",), shard_size=100, distribution=crowded, **KW)
+    assert list((tmp_path / "d").iterdir()) == []
 
 
 def test_public_names():
@@ -575,3 +737,110 @@ def test_motion_ompl_rows_trajectories(tmp_path):
                 assert np.array_equal(path, np.asarray(ref.path, np.float32))
     assert any(r["proposed_I_success"] for r in rows)
     assert "with motion planning" in (tmp_path / "w1" / "README.md").read_text()
+
+
+def _children(pid: int) -> dict[int, str]:
+    """Child processes of `pid` (Linux /proc): pid -> command line."""
+    out = {}
+    for d in Path("/proc").iterdir():
+        if not d.name.isdigit():
+            continue
+        try:
+            ppid = int((d / "stat").read_text().rsplit(")", 1)[1].split()[1])
+            if ppid == pid:
+                out[int(d.name)] = (d / "cmdline").read_bytes().replace(b"\0", b" ").decode()
+        except (OSError, ValueError, IndexError):
+            continue
+    return out
+
+
+def _alive(pid: int) -> bool:
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except OSError:
+        return False
+    return state != "Z"
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="needs Linux /proc")
+def test_workers_and_resource_tracker_exit_after_kill_9(tmp_path):
+    argv = ["generate", "--n-objects", str(N), "--count", "2000", "--case", "I"]
+    argv += ["--shard-size", "200", "--batch-size", "100", "--workers", "2", "--no-progress"]
+    out = tmp_path / "orphans"
+    proc = subprocess.Popen(
+        [PYTHON, "-m", "jaxretrieve.cli", *argv, "--out", str(out)],
+        cwd=REPO,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    deadline = time.monotonic() + 300
+    kids: dict[int, str] = {}
+    try:
+        while time.monotonic() < deadline and proc.poll() is None:
+            if any(out.glob("data/n12-shard*.parquet")):
+                break
+            time.sleep(0.01)
+        kids = _children(proc.pid)
+        assert proc.poll() is None and len(kids) >= 3, kids  # 2 workers + resource tracker
+        assert any("resource_tracker" in c for c in kids.values()), kids
+        proc.send_signal(signal.SIGKILL)
+        proc.wait(timeout=60)
+        while time.monotonic() < deadline and any(_alive(p) for p in kids):
+            time.sleep(0.1)
+        assert not [c for p, c in kids.items() if _alive(p)], "orphans left"
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+        for p in kids:  # only the processes this test started
+            if _alive(p):
+                os.kill(p, signal.SIGKILL)
+    assert main([*argv, "--out", str(out)]) == 0 and ds.verify(out) == []  # resumes
+
+
+def _descendants(pid: int) -> dict[int, str]:
+    out, todo = {}, [pid]
+    while todo:
+        kids = _children(todo.pop())
+        out.update(kids)
+        todo += list(kids)
+    return out
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="needs Linux /proc")
+def test_local_ray_processes_exit_after_kill_9(tmp_path):
+    pytest.importorskip("ray")
+    argv = ["generate", "--n-objects", str(N), "--count", "4000", "--case", "I"]
+    argv += ["--shard-size", "200", "--batch-size", "100", "--workers", "2", "--backend", "ray"]
+    out = tmp_path / "ray"
+    env = {k: v for k, v in os.environ.items() if k != "RAY_ADDRESS"}
+    proc = subprocess.Popen(
+        [PYTHON, "-m", "jaxretrieve.cli", *argv, "--no-progress", "--out", str(out)],
+        cwd=REPO,
+        env=env,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    deadline = time.monotonic() + 400
+    kids: dict[int, str] = {}
+    try:
+        while time.monotonic() < deadline and proc.poll() is None:
+            if any(out.glob("data/n12-shard*.parquet")):
+                break
+            time.sleep(0.05)
+        kids = _descendants(proc.pid)
+        assert proc.poll() is None and any("raylet" in c for c in kids.values()), kids
+        proc.send_signal(signal.SIGKILL)
+        proc.wait(timeout=60)
+        while time.monotonic() < deadline and any(_alive(p) for p in kids):
+            time.sleep(0.1)
+        assert not [c for p, c in kids.items() if _alive(p)], "Ray processes left"
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+        for p in kids:  # only the processes this test started
+            if _alive(p):
+                os.kill(p, signal.SIGKILL)

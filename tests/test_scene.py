@@ -450,8 +450,31 @@ def test_bad_distribution_is_rejected(kwargs):
 
 
 def test_crowded_request_fails_instead_of_hanging():
-    with pytest.raises(ValueError, match=r"could not place 400 objects"):
-        sample_scenes(0, 1, 400, max_rounds=4)
+    # 12 of the 13 disks that fit by area: the sampler gives up (and says so).
+    with pytest.raises(ValueError, match=r"could not place 12 objects"):
+        sample_scenes(0, 1, 12, shelf_size=(0.2, 0.15, 0.45), max_rounds=4)
+    # Past the shelf's capacity by area (187 disks of 5 cm) or MAX_OBJECTS: refused up front.
+    with pytest.raises(ValueError, match=r"188 objects .*at most 187 by area"):
+        sample_scenes(0, 1, 188)
+    with pytest.raises(ValueError, match=r"257 objects exceed the limit of 256"):
+        sample_scenes(0, 1, 257, shelf_size=(2.0, 2.0, 0.45))
+
+
+def test_scene_limits():
+    import jaxretrieve.scene._scene as sc
+
+    assert SceneDistribution().capacity == 187  # floor(pi / (2 sqrt 3) * 0.405 / (pi 0.025^2))
+    xy = [[0.05 + 0.1 * (i % 19), 0.05 + 0.1 * (i // 19)] for i in range(sc.MAX_OBJECTS + 1)]
+    with pytest.raises(ValueError, match="257 objects exceed the limit of 256"):
+        Scene.create(xy, [0.01] * len(xy), [0.05] * len(xy), 0, shelf_size=(2.0, 2.0, 0.45))
+    Scene.create(xy[:256], [0.01] * 256, [0.05] * 256, 0, shelf_size=(2.0, 2.0, 0.45))
+    for size in ((2.01, 0.45, 0.45), (0.9, 1e30, 0.45)):
+        with pytest.raises(ValueError, match="exceeds the limit of 2.0 m"):
+            Scene.create([[0.1, 0.1]], [0.05], [0.05], 0, shelf_size=size)
+        with pytest.raises(ValueError, match="exceeds the limit of 2.0 m"):
+            SceneDistribution(shelf_size=size)
+    with pytest.raises(ValueError, match="camera_xyz.*farther than 100.0 m"):
+        Scene.create([[0.1, 0.1]], [0.05], [0.05], 0, camera_xyz=(0.45, -1e9, 0.1))
 
 
 @pytest.mark.parametrize(
@@ -655,3 +678,34 @@ def test_getitem():
     sc = b.scene(3)
     assert sc.n_objects == 12 and sc.target == int(n["target"][3])
     np.testing.assert_array_equal(sc.xy, n["xy"][3].astype(np.float64))
+
+
+def test_results_print_as_short_summaries():
+    """SceneBatch, PlanResult and BatchPlanResult reprs: short, with the key facts."""
+    from jaxretrieve import BatchPlanResult, Event, PlanResult
+
+    one_scene = Scene.create(
+        [[0.1 + 0.07 * i, 0.1] for i in range(12)], [0.03] * 12, [0.06] * 12, 0
+    )
+    batch = SceneBatch.from_scenes([one_scene] * 64, max_objects=14)
+    text = repr(batch)
+    assert len(text) < 120 and "B=64, M=14" in text and "12 objects" in text, text
+    assert "0.9 x 0.45 x 0.45 m" in text
+    b, m = 1000, 20
+    ex = np.full((b, m), -1, np.int32)
+    ex[:, :3] = [4, 9, 2]
+    success = np.arange(b) % 8 != 0  # 875 of 1000
+    n_exec = np.full(b, 3, np.int32)
+    z = np.zeros(b, np.int32)
+    res = BatchPlanResult(ex, n_exec, success, ex, n_exec, z, z + 1, ex, ex * 0)
+    assert len(repr(res)) > 0 and len(repr(dataclasses.asdict(res))) > 2000  # the old repr
+    text = repr(res)
+    assert len(text) < 160 and "875 / 1000 retrieved (87.5%)" in text and "B=1000" in text, text
+    assert "mean 3.00" in text and "1000 replans" in text, text
+    one = PlanResult("proposed", "II", "always", False, list(range(30)), [3, 1], [], 0.5, "stuck")
+    one.events = [Event("removed", (k,)) for k in range(30)]
+    text = repr(one)
+    assert len(text) < 200 and "proposed, Case II" in text and "failed (stuck)" in text, text
+    assert "30 relocated [0, 1, 2, 3, 4, 5, 6, 7, ...]" in text and "30 events" in text, text
+    # Traced (inside jit): shapes only, no host transfer.
+    assert jax.jit(lambda b: (repr(b), b)[1])(batch) is not None

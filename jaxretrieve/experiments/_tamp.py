@@ -10,6 +10,7 @@ from __future__ import annotations
 import concurrent.futures as cf
 import dataclasses
 import multiprocessing as mp
+import os
 import statistics
 import time
 from collections.abc import Callable, Sequence
@@ -39,10 +40,14 @@ TIMING_FIELDS = frozenset(
 _WARM = {"seed_library": False}
 
 
-def _worker_init() -> None:
+def _worker_init(parent_pid: int | None = None) -> None:
     from ..motion._rrt import set_ompl_log_level
 
     set_ompl_log_level("error")
+    if parent_pid is not None:  # a process-pool worker: exit with its parent
+        from .._util import watch_parent
+
+        watch_parent(parent_pid)
 
 
 def _warm_up(scene: SceneBatch, settings: PlannerSettings) -> None:
@@ -132,7 +137,9 @@ def run_tamp_experiment(
                 progress(i + 1, len(jobs))
     else:
         ctx = mp.get_context("spawn")  # mujoco / ompl state must not be forked
-        with cf.ProcessPoolExecutor(workers, mp_context=ctx, initializer=_worker_init) as ex:
+        with cf.ProcessPoolExecutor(
+            workers, mp_context=ctx, initializer=_worker_init, initargs=(os.getpid(),)
+        ) as ex:
             for i, r in enumerate(ex.map(_run_instance, jobs, chunksize=1)):
                 out.append(r)
                 if progress:

@@ -96,6 +96,15 @@ def run_task_level_experiment(
 
     `oracle="planar"` plans scene by scene (`plan_scene` with `PlanarOracle`, slow) instead of
     `plan_batch`; the rollout planner runs in Case I only at task level (`_rollout.py`)."""
+    for name, values in (
+        ("n_objects", n_objects),
+        ("cases", cases),
+        ("planners", planners),
+        ("replan", replan),
+    ):
+        values = list(values)
+        if len(set(values)) != len(values):
+            raise ValueError(f"{name}: repeated value in {values}")
     rows = []
     for n in n_objects:
         scenes = sample_scenes(seed, instances, n)
