@@ -6,12 +6,37 @@ import json
 import os
 import platform
 import statistics
+import subprocess
 import time
 from collections.abc import Callable
 from pathlib import Path
 
 
+def git_state(path: str | os.PathLike | None = None) -> dict:
+    """Commit of the checkout that holds `path` (default: this package) and whether it is dirty.
+
+    Outside a git checkout (an installed copy, or a copy sent to another machine) the variables
+    BENCH_COMMIT and BENCH_DIRTY ("1"/"0") give them; else both are None.
+    """
+    if os.environ.get("BENCH_COMMIT"):
+        return {
+            "commit": os.environ["BENCH_COMMIT"],
+            "dirty": os.environ.get("BENCH_DIRTY", "0") not in ("", "0", "false"),
+        }
+    where = Path(path) if path else Path(__file__).resolve().parent
+    try:
+        run = lambda *a: subprocess.run(  # noqa: E731
+            ["git", "-C", str(where), *a], capture_output=True, text=True, timeout=10, check=True
+        ).stdout
+        commit = run("rev-parse", "HEAD").strip()
+        dirty = bool(run("status", "--porcelain", "--untracked-files=no").strip())
+    except (OSError, subprocess.SubprocessError):
+        return {"commit": None, "dirty": None}
+    return {"commit": commit, "dirty": dirty}
+
+
 def machine_info() -> dict:
+    """Machine, versions and source state recorded with every benchmark row."""
     import jax
     import numpy as np
 
@@ -37,6 +62,10 @@ def machine_info() -> dict:
         "jax": jax.__version__,
         "numpy": np.__version__,
         "jaxretrieve": jaxretrieve.__version__,
+        "jaxretrieve_path": str(Path(jaxretrieve.__file__).resolve().parent),
+        **git_state(Path(jaxretrieve.__file__).resolve().parent),
+        "hostname": platform.node(),
+        "time_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
     }
 
 
