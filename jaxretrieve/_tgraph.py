@@ -69,6 +69,17 @@ class TGraphSettings:
         return resolve_settings(scenes, self)
 
 
+KERNEL_LAYOUTS = {"cpu": "reduce"}
+"""Form of the obstacle loop of both rules per JAX backend (default "unrolled"): "reduce" builds
+the (pairs, obstacles) array and reduces it; "unrolled" keeps one pair per element and unrolls
+the obstacles. Both give the same bits; bench/vfh_variants.py times them on a device."""
+
+
+def kernel_layout() -> str:
+    """The obstacle-loop form for the default backend (read at trace time)."""
+    return KERNEL_LAYOUTS.get(jax.default_backend(), "unrolled")
+
+
 def _scene_radius_stats(radius, valid):
     n = jnp.sum(valid)
     r_max = jnp.max(jnp.where(valid, radius, 0.0))
@@ -148,15 +159,17 @@ def _vfh_free(
     src: np.ndarray,
     dst: np.ndarray,
     *,
-    k_major: bool = False,
+    layout: str | None = None,
     variadic: bool = True,
 ):
     """(len(src), len(dst)) bool: some candidate direction of the `vfh` cone from node src[i]
     towards node dst[j] is clear, for static node index lists `src`, `dst` (node M = robot).
 
     Angles are in direction steps; per (source, goal, obstacle) the blocked candidates form an
-    index range turned into a 60-bit mask (two uint32 words), ORed over obstacles. `k_major` and
-    `variadic` select the memory layout and reduction form (kept for bench/vfh_variants.py).
+    index range turned into a 60-bit mask (two uint32 words), ORed over obstacles. `layout`
+    ("unrolled", the default; "reduce": an (S, T, K) array reduced over K; "k_major": (K, S, T))
+    and `variadic` select the form XLA compiles (all give the same bits; bench/vfh_variants.py
+    times them).
     Pairs with s == t or padded nodes are not masked here (see `_tgraph_vfh_one`).
     """
     m = xy.shape[0]
@@ -192,8 +205,32 @@ def _vfh_free(
     heading_st = jnp.arctan2(e[..., 1], e[..., 0]) / _STEP_RAD
     d_max = d_st + r_r + r_s
 
+    considered_t = obs_node[None, :] != dst_idx[:, None]  # (T, K): t is never its own obstacle
+    if (layout or kernel_layout()) == "unrolled":
+        # One (s, t) pair per element, obstacles unrolled: XLA emits one elementwise loop whose
+        # every element ORs its K masks in registers (no reduction tree, no idle lanes, the
+        # (s, k) terms read once per k instead of recomputed per (s, t, k)). Same float ops as
+        # the "reduce" layout, so the same bits.
+        blocked_lo = blocked_hi = None
+        for k in range(obs_xy.shape[0]):
+            beta = bearing_sk[:, k : k + 1] - heading_st  # (S, T)
+            beta = jnp.where(beta > _TURN_STEPS / 2, beta - _TURN_STEPS, beta)
+            beta = jnp.where(beta < -_TURN_STEPS / 2, beta + _TURN_STEPS, beta)
+            considered = considered_t[None, :, k] & (d_sk[:, k : k + 1] <= d_max)
+            lo = jnp.clip(jnp.ceil(beta + lo_off[:, k : k + 1]), 0, N_DIRECTIONS)
+            lo = jnp.where(considered, lo, N_DIRECTIONS).astype(jnp.int32)
+            hi = jnp.floor(beta + hi_off[:, k : k + 1])
+            hi = jnp.clip(hi, -1, N_DIRECTIONS - 1).astype(jnp.int32)
+            w_lo, w_hi = _range_words(lo, hi)
+            if blocked_lo is None:
+                blocked_lo, blocked_hi = w_lo, w_hi
+            else:
+                blocked_lo, blocked_hi = blocked_lo | w_lo, blocked_hi | w_hi
+        return (blocked_lo != _ALL_LO) | (blocked_hi != _ALL_HI)
+
     # Per (s, t, k): bearing of k seen from s relative to s -> t, wrapped to half a turn, and
     # the candidate indices it blocks, [lo, hi].
+    k_major = layout == "k_major"
     if k_major:  # (K, S, T)
         ex = lambda a_sk: jnp.transpose(a_sk)[:, :, None]  # noqa: E731
         pair = lambda a_st: a_st[None, :, :]  # noqa: E731
@@ -230,7 +267,7 @@ def _tgraph_vfh_one(
     valid,
     settings: TGraphSettings,
     *,
-    k_major: bool = False,
+    layout: str | None = None,
     variadic: bool = True,
 ):
     """Adjacency (M+1, M+1) of one scene under the `vfh` rule: an edge needs a clear direction
@@ -239,7 +276,7 @@ def _tgraph_vfh_one(
     every = np.arange(m + 1)
     free = _vfh_free(
         shelf_size, robot_xy, xy, radius, valid, settings, every, every,
-        k_major=k_major, variadic=variadic,
+        layout=layout, variadic=variadic,
     )  # fmt: skip
     node_ok = jnp.concatenate([valid, jnp.ones((1,), bool)])
     pair_ok = node_ok[:, None] & node_ok[None, :] & ~jnp.eye(m + 1, dtype=bool)
@@ -269,7 +306,9 @@ def _pair_tables(s: int):
     return iu, ju, pair_id
 
 
-def _swept_edges(shelf_size, robot_xy, xy, radius, valid, settings, *, robot_row: bool):
+def _swept_edges(
+    shelf_size, robot_xy, xy, radius, valid, settings, *, robot_row: bool, layout: str | None = None
+):
     """`swept` edges of the upper-triangle node pairs (P,) bool, or with `robot_row` of the
     pairs (k, robot) for k < M (M,) bool."""
     m = xy.shape[0]
@@ -284,17 +323,32 @@ def _swept_edges(shelf_size, robot_xy, xy, radius, valid, settings, *, robot_row
         iu, ju, _ = _pair_tables(m + 1)
     a, b = nodes[iu], nodes[ju]  # (P, 2) each, i < j
     ab = b - a
-    # Obstacle-major (K, P): the any() over obstacles reduces the leading axis.
-    ac = xy[:, None, :] - a[None, :, :]  # (K, P, 2)
     len2 = jnp.maximum(ab[:, 0] ** 2 + ab[:, 1] ** 2, 1e-30)
-    u = jnp.clip((ac[..., 0] * ab[None, :, 0] + ac[..., 1] * ab[None, :, 1]) / len2[None, :], 0, 1)
-    px = ac[..., 0] - u * ab[None, :, 0]
-    py = ac[..., 1] - u * ab[None, :, 1]
     reach = r_g + radius  # (K,)
-    k_idx = jnp.arange(m)
-    other = valid[:, None] & (k_idx[:, None] != iu[None, :]) & (k_idx[:, None] != ju[None, :])
-    hit = other & (px * px + py * py < reach[:, None] ** 2)
-    clear = ~jnp.any(hit, axis=0)
+    reach2 = reach**2
+    if (layout or kernel_layout()) == "unrolled":
+        # One pair per element, obstacles unrolled (see `_vfh_free`); the same float ops.
+        # Pairs that touch obstacle k (k == i or j) never test it: static, so they are skipped.
+        clear = None
+        for k in range(m):
+            acx, acy = xy[k, 0] - a[:, 0], xy[k, 1] - a[:, 1]  # (P,)
+            u = jnp.clip((acx * ab[:, 0] + acy * ab[:, 1]) / len2, 0, 1)
+            px = acx - u * ab[:, 0]
+            py = acy - u * ab[:, 1]
+            ok_k = ~(valid[k] & (px * px + py * py < reach2[k]))
+            ok_k = ok_k | jnp.asarray((iu == k) | (ju == k))
+            clear = ok_k if clear is None else clear & ok_k
+    else:
+        # Obstacle-major (K, P): the any() over obstacles reduces the leading axis.
+        ac = xy[:, None, :] - a[None, :, :]  # (K, P, 2)
+        u = (ac[..., 0] * ab[None, :, 0] + ac[..., 1] * ab[None, :, 1]) / len2[None, :]
+        u = jnp.clip(u, 0, 1)
+        px = ac[..., 0] - u * ab[None, :, 0]
+        py = ac[..., 1] - u * ab[None, :, 1]
+        k_idx = jnp.arange(m)
+        other = valid[:, None] & (k_idx[:, None] != iu[None, :]) & (k_idx[:, None] != ju[None, :])
+        hit = other & (px * px + py * py < reach2[:, None])
+        clear = ~jnp.any(hit, axis=0)
     # The carried object must not touch the left, right or back wall at either object end.
     wall_gap = r_max + r_s
     x, y = nodes[:, 0], nodes[:, 1]
@@ -303,10 +357,14 @@ def _swept_edges(shelf_size, robot_xy, xy, radius, valid, settings, *, robot_row
     return clear & end_ok[iu] & end_ok[ju] & node_ok[iu] & node_ok[ju]
 
 
-def _tgraph_swept_one(shelf_size, robot_xy, xy, radius, valid, settings: TGraphSettings):
+def _tgraph_swept_one(
+    shelf_size, robot_xy, xy, radius, valid, settings: TGraphSettings, *, layout=None
+):
     """Adjacency (M+1, M+1) of one scene under the `swept` rule."""
     m = xy.shape[0]
-    edge = _swept_edges(shelf_size, robot_xy, xy, radius, valid, settings, robot_row=False)
+    edge = _swept_edges(
+        shelf_size, robot_xy, xy, radius, valid, settings, robot_row=False, layout=layout
+    )
     _, _, pair_id = _pair_tables(m + 1)
     return jnp.concatenate([edge, jnp.zeros((1,), bool)])[pair_id]
 
