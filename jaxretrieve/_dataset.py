@@ -86,7 +86,7 @@ from ._scene import (
     scenes_from_grid,
 )
 from ._sharding import batch_mesh, plan_kernel_sharded, tgraph_kernel_sharded
-from ._tgraph import tgraph_kernel
+from ._tgraph import TGraphSettings, tgraph_kernel
 
 __all__ = [
     "CARD_NAME",
@@ -670,14 +670,20 @@ def _batch_kernels(job, n: int, start: int, take: int, chunk: int, tg_graph, tg_
     return scenes, adj, results
 
 
-def _compute_shard(
-    job: dict[str, Any], shard: _Shard, on_batch: Callable[[int], None] | None = None
-) -> tuple[bytes, dict]:
-    """Parquet bytes of one shard and its timings (kernel_s, host_s, serialize_s)."""
-    pa, pq = _pa()
-    seed, n = job["seed"], shard.n_objects
-    dist: SceneDistribution = job["distribution"]
+@dataclasses.dataclass(frozen=True)
+class _KernelSetup:
+    """What every batch of a job needs: the mesh (None: plain path), the batch size and the
+    static T-graph settings."""
+
+    mesh: Any
+    chunk: int
+    tg_graph: TGraphSettings
+    tg_plan: TGraphSettings
+
+
+def _kernel_setup(job: dict[str, Any]) -> _KernelSetup:
     runs: list[tuple[tuple[str, str], PlannerSettings]] = job["runs"]
+    dist: SceneDistribution = job["distribution"]
     mesh = None
     chunk = job["chunk"]
     if job.get("kernel_path", "mesh") == "mesh":
@@ -689,80 +695,81 @@ def _compute_shard(
     r_min = float(grid_to_metres(np.array([grid["r_lo"]], np.int32), dist.quantum_um)[0])
     tg_plan = planner_tgraph_settings(runs[0][1], r_min, dist.shelf_size)
     tg_graph = dataclasses.replace(tg_plan, chunk=TGRAPH_CHUNK)
-    iu = np.triu_indices(n + 1, 1)
-    kernel_s = host_s = 0.0
-    parts: dict[str, list] = {}
+    return _KernelSetup(mesh, chunk, tg_graph, tg_plan)
+
+
+def _convert_batch(job, n: int, start: int, take: int, out, parts: dict[str, list]) -> float:
+    """Host columns of one batch's device results `out` = (scenes, adj, results), appended to
+    `parts[column]`; returns the seconds spent in motion planning (motion jobs)."""
+    pa, _ = _pa()
 
     def add(name, arrow_array):
         parts.setdefault(name, []).append(arrow_array)
 
-    end = shard.start + shard.rows
-    for start in range(shard.start, end, chunk):
-        take = min(chunk, end - start)
-        t0 = time.perf_counter()
-        scenes, adj, results = _batch_kernels(job, n, start, take, chunk, tg_graph, tg_plan, mesh)
-        jax.block_until_ready((scenes, adj, results))
-        t1 = time.perf_counter()
-        sc = {k: v[:take] for k, v in scenes.to_numpy().items()}
-        bits = np.asarray(adj)[:take][:, iu[0], iu[1]]
-        add("seed", pa.array(np.full(take, seed, np.int64)))
-        add("index", pa.array(np.arange(start, start + take, dtype=np.int64)))
-        add("n_objects", pa.array(np.full(take, n, np.int16)))
-        for name in ("shelf_size", "robot_xy", "camera_xyz", "xy", "radius", "height"):
-            add(
-                name,
-                _fixed_lists(sc[name][:, :n] if name in ("xy", "radius", "height") else sc[name]),
-            )
-        add("target", pa.array(sc["target"].astype(np.int16)))
-        packed = np.ascontiguousarray(np.packbits(bits, axis=1))
-        offsets = np.arange(take + 1, dtype=np.int32) * packed.shape[1]
+    seed = job["seed"]
+    runs: list[tuple[tuple[str, str], PlannerSettings]] = job["runs"]
+    scenes, adj, results = out
+    iu = np.triu_indices(n + 1, 1)
+    sc = {k: v[:take] for k, v in scenes.to_numpy().items()}
+    adj = np.asarray(adj)[:take]
+    bits = adj[:, iu[0], iu[1]]
+    add("seed", pa.array(np.full(take, seed, np.int64)))
+    add("index", pa.array(np.arange(start, start + take, dtype=np.int64)))
+    add("n_objects", pa.array(np.full(take, n, np.int16)))
+    for name in ("shelf_size", "robot_xy", "camera_xyz", "xy", "radius", "height"):
         add(
-            "tgraph_bits",
-            pa.Array.from_buffers(
-                pa.binary(), take, [None, pa.py_buffer(offsets), pa.py_buffer(packed)]
-            ),
+            name,
+            _fixed_lists(sc[name][:, :n] if name in ("xy", "radius", "height") else sc[name]),
         )
-        add("n_edges", pa.array(bits.sum(axis=1).astype(np.int16)))
-        acc = np.asarray(adj)[:take, n, :n]
-        order = np.where(acc, np.arange(n)[None, :], n)
-        add("accessible", _ragged(np.sort(order, axis=1), acc.sum(axis=1)))
-        if job.get("motion", "none") != "none":
-            from ._dataset_motion import motion_run_arrays, plan_with_motion_rows
+    add("target", pa.array(sc["target"].astype(np.int16)))
+    packed = np.ascontiguousarray(np.packbits(bits, axis=1))
+    offsets = np.arange(take + 1, dtype=np.int32) * packed.shape[1]
+    add(
+        "tgraph_bits",
+        pa.Array.from_buffers(
+            pa.binary(), take, [None, pa.py_buffer(offsets), pa.py_buffer(packed)]
+        ),
+    )
+    add("n_edges", pa.array(bits.sum(axis=1).astype(np.int16)))
+    acc = adj[:, n, :n]
+    order = np.where(acc, np.arange(n)[None, :], n)
+    add("accessible", _ragged(np.sort(order, axis=1), acc.sum(axis=1)))
+    if job.get("motion", "none") != "none":
+        from ._dataset_motion import motion_run_arrays, plan_with_motion_rows
 
-            t_m = time.perf_counter()
-            planned = plan_with_motion_rows(scenes, start, take, seed, n, runs)
-            for ((planner, case), _), rows in zip(runs, planned, strict=True):
-                for name, arr in motion_run_arrays(planner, case, rows, n).items():
-                    add(name, arr)
-            t_motion = time.perf_counter() - t_m
-            kernel_s += t_motion  # motion planning counts as planning, not host conversion
-            t1 += t_motion
-        else:
-            for ((planner, case), _), res in zip(runs, results, strict=True):
-                p = f"{planner}_{case}"
-                r = {k: np.asarray(v)[:take] for k, v in dataclasses.asdict(res).items()}
-                add(f"{p}_relocations", _ragged(r["executed"], r["n_executed"]))
-                add(f"{p}_success", pa.array(r["success"].astype(bool)))
-                add(f"{p}_n_relocated", pa.array(r["n_executed"].astype(np.int16)))
-                add(f"{p}_initial_plan", _ragged(r["initial_plan"], r["n_initial"]))
-                add(f"{p}_n_revealed", pa.array(r["n_revealed"].astype(np.int16)))
-                add(f"{p}_n_replans", pa.array(r["n_replans"].astype(np.int16)))
-                flags = r["step_flags"]
-                add(f"{p}_step_searched", _ragged((flags & SEARCHED) != 0, r["n_executed"], bool))
-                add(f"{p}_step_replanned", _ragged((flags & REPLANNED) != 0, r["n_executed"], bool))
-                add(f"{p}_revealed_at", _fixed_lists(r["revealed_at"][:, :n].astype(np.int16)))
-        kernel_s += t1 - t0
-        host_s += time.perf_counter() - t1
-        if on_batch is not None:
-            on_batch(take)
-    t2 = time.perf_counter()
+        t_m = time.perf_counter()
+        planned = plan_with_motion_rows(scenes, start, take, seed, n, runs)
+        for ((planner, case), _), rows in zip(runs, planned, strict=True):
+            for name, arr in motion_run_arrays(planner, case, rows, n).items():
+                add(name, arr)
+        return time.perf_counter() - t_m
+    for ((planner, case), _), res in zip(runs, results, strict=True):
+        p = f"{planner}_{case}"
+        r = {k: np.asarray(v)[:take] for k, v in dataclasses.asdict(res).items()}
+        add(f"{p}_relocations", _ragged(r["executed"], r["n_executed"]))
+        add(f"{p}_success", pa.array(r["success"].astype(bool)))
+        add(f"{p}_n_relocated", pa.array(r["n_executed"].astype(np.int16)))
+        add(f"{p}_initial_plan", _ragged(r["initial_plan"], r["n_initial"]))
+        add(f"{p}_n_revealed", pa.array(r["n_revealed"].astype(np.int16)))
+        add(f"{p}_n_replans", pa.array(r["n_replans"].astype(np.int16)))
+        flags = r["step_flags"]
+        add(f"{p}_step_searched", _ragged((flags & SEARCHED) != 0, r["n_executed"], bool))
+        add(f"{p}_step_replanned", _ragged((flags & REPLANNED) != 0, r["n_executed"], bool))
+        add(f"{p}_revealed_at", _fixed_lists(r["revealed_at"][:, :n].astype(np.int16)))
+    return 0.0
+
+
+def _shard_table(job: dict[str, Any], shard: _Shard, parts: dict[str, list]):
+    """The Arrow table of one shard from its converted batches (one chunk per column)."""
+    pa, _ = _pa()
+    runs = job["runs"]
     sch = schema([r for r, _ in runs], job.get("motion", "none")).with_metadata(
         {
             "jaxretrieve": json.dumps(
                 {
                     "format": DATASET_FORMAT,
-                    "seed": seed,
-                    "n_objects": n,
+                    "seed": job["seed"],
+                    "n_objects": shard.n_objects,
                     "shard": shard.shard,
                     "start_index": shard.start,
                     "rows": shard.rows,
@@ -771,13 +778,106 @@ def _compute_shard(
         }
     )
     # One contiguous chunk per column: the file's layout depends on the rows only.
-    table = pa.Table.from_arrays([pa.concat_arrays(parts[f.name]) for f in sch], schema=sch)
-    t3 = time.perf_counter()
+    return pa.Table.from_arrays([pa.concat_arrays(parts[f.name]) for f in sch], schema=sch)
+
+
+def _encode_table(table) -> tuple[bytes, float]:
+    """Parquet bytes of a shard's table (fixed options) and the seconds it took."""
+    pa, pq = _pa()
+    t0 = time.perf_counter()
     sink = pa.BufferOutputStream()
     pq.write_table(table, sink, **PARQUET_OPTIONS)
-    data = sink.getvalue().to_pybytes()
-    host_s += t3 - t2
-    return data, {"kernel_s": kernel_s, "host_s": host_s, "serialize_s": time.perf_counter() - t3}
+    return sink.getvalue().to_pybytes(), time.perf_counter() - t0
+
+
+def _shard_tables(
+    job: dict[str, Any], shards: Sequence[_Shard], on_batch: Callable[[int], None] | None = None
+):
+    """Yields (shard, Arrow table, times) for each shard in order; batch k + 1's kernels are
+    dispatched before batch k is converted on the host, so the device computes while the host
+    converts (the kernels run asynchronously; results are the same as one batch at a time)."""
+    setup = _kernel_setup(job)
+    chunk = setup.chunk
+    batches = [
+        (i, start, min(chunk, sh.start + sh.rows - start))
+        for i, sh in enumerate(shards)
+        for start in range(sh.start, sh.start + sh.rows, chunk)
+    ]
+
+    def launch(k: int):
+        i, start, take = batches[k]
+        t0 = time.perf_counter()
+        out = _batch_kernels(
+            job, shards[i].n_objects, start, take, chunk, setup.tg_graph, setup.tg_plan,
+            setup.mesh,
+        )  # fmt: skip
+        return out, time.perf_counter() - t0
+
+    parts: dict[str, list] = {}
+    times = {"kernel_s": 0.0, "host_s": 0.0}
+    nxt = launch(0) if batches else None
+    for k, (i, start, take) in enumerate(batches):
+        out, t_launch = nxt
+        t0 = time.perf_counter()
+        jax.block_until_ready(out)
+        t1 = time.perf_counter()
+        nxt = launch(k + 1) if k + 1 < len(batches) else None
+        t2 = time.perf_counter()
+        n = shards[i].n_objects
+        t_motion = _convert_batch(job, n, start, take, out, parts)
+        del out
+        # Motion planning counts as planning, not host conversion.
+        times["kernel_s"] += t_launch + (t1 - t0) + t_motion
+        times["host_s"] += time.perf_counter() - t2 - t_motion
+        if on_batch is not None:
+            on_batch(take)
+        if k + 1 == len(batches) or batches[k + 1][0] != i:  # the shard's last batch
+            t3 = time.perf_counter()
+            table = _shard_table(job, shards[i], parts)
+            times["host_s"] += time.perf_counter() - t3
+            yield shards[i], table, times
+            parts, times = {}, {"kernel_s": 0.0, "host_s": 0.0}
+
+
+def _compute_shard(
+    job: dict[str, Any], shard: _Shard, on_batch: Callable[[int], None] | None = None
+) -> tuple[bytes, dict]:
+    """Parquet bytes of one shard and its timings (kernel_s, host_s, serialize_s)."""
+    ((_, table, times),) = list(_shard_tables(job, [shard], on_batch))
+    data, t_ser = _encode_table(table)
+    return data, {**times, "serialize_s": t_ser}
+
+
+ENCODE_THREADS = 4
+"""Shards encoded to Parquet at once by `_run_pipelined` (threads; pyarrow releases the GIL)."""
+
+
+def _run_pipelined(job, pending: list[_Shard], finish, bar: _Progress) -> None:
+    """One process: kernels and host conversion on this thread, Parquet encoding of up to
+    `ENCODE_THREADS` finished shards on a bounded pool at the same time; shards are written
+    (`finish`: file, then manifest) in order as their bytes become ready."""
+    import collections
+    import concurrent.futures as cf
+
+    with cf.ThreadPoolExecutor(max_workers=ENCODE_THREADS) as pool:
+        queue: collections.deque = collections.deque()
+
+        def commit_first() -> None:
+            shard, fut, times = queue.popleft()
+            data, t_ser = fut.result()
+            finish(shard, data, {**times, "serialize_s": t_ser})
+
+        try:
+            for shard, table, times in _shard_tables(job, pending, bar.advance):
+                queue.append((shard, pool.submit(_encode_table, table), times))
+                del table
+                while queue and (len(queue) > ENCODE_THREADS or queue[0][1].done()):
+                    commit_first()
+            while queue:
+                commit_first()
+        finally:
+            for _, fut, _ in queue:
+                fut.cancel()
 
 
 def _worker_init() -> None:
@@ -1175,9 +1275,7 @@ def generate(
         elif backend == "ray":
             _run_ray(job, pending, workers, finish, bar)
         elif workers == 1 or len(pending) == 1:
-            for shard in pending:
-                data, times = _compute_shard(job, shard, on_batch=bar.advance)
-                finish(shard, data, times)
+            _run_pipelined(job, pending, finish, bar)
         else:
             _run_processes(job, pending, workers, finish, bar)
     finally:
