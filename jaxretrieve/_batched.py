@@ -25,8 +25,9 @@ from ._planners import (
     vfh_blockers_one,
     vfh_half_width,
 )
+from ._relocpath import segment_lengths
 from ._scene import SceneBatch, pytree_dataclass
-from ._tgraph import TGraphSettings, accessible_one
+from ._tgraph import TGraphSettings, _vfh_free, accessible_one
 
 __all__ = ["REPLANNED", "SEARCHED", "BatchPlanResult", "plan_batch"]
 
@@ -233,11 +234,50 @@ class _Machine:
         )
         return _vfh_order_one(blockers, robot, xy, target)
 
-    def base_step(self, scene, st: _State) -> _State:
-        """One pick of BasePlanner (Alg. 3 lines 4-19) or of a baseline's removal list."""
+    def has_short_path(self) -> bool:
+        """Whether `short_plan` applies: the proposed planner on the `vfh` rule."""
+        return self.s.planner == "proposed" and self.tg.edge_rule == "vfh"
+
+    def short_plan(self, scene, st: _State):
+        """RelocPath from the robot row and the target row alone: (seq (M+1,), n, need_full).
+
+        Exact whenever the min-hop path has at most 2 edges or no path exists, which the two
+        rows decide (O(M K) cone tests instead of the graph's O(M^2 K)): L = 1 iff the target
+        is accessible; L = 2 iff some accessible object is the target's neighbour, and then the
+        path is the one of `path_one` (smallest robot->a->target length, ties: smallest slot;
+        the same float32 sums); no path if the robot or the target has no neighbour. Otherwise
+        `need_full` is set and the caller computes `compute_plan` on the whole graph.
+        """
+        shelf, robot, camera, xy, radius, height, valid, target = scene
+        m = xy.shape[0]
+        model = st.present & st.known
+        acc = accessible_one(shelf, robot, xy, radius, model, self.tg)  # (M,), & model
+        objs, t = np.arange(m), target[None]
+        out = _vfh_free(shelf, robot, xy, radius, model, self.tg, t, objs)[0]
+        back = _vfh_free(shelf, robot, xy, radius, model, self.tg, objs, t)[:, 0]
+        t_row = out & back & model & model[target] & (objs != target)  # edges (target, a)
+        seg = segment_lengths(jnp.concatenate([xy, robot[None, :]], axis=0))
+        mid = acc & t_row
+        via = jnp.where(mid, seg[m, :m] + (seg[:m, target] + 0.0), jnp.inf)
+        a = jnp.argmin(via).astype(jnp.int32)  # first minimum = smallest slot
+        direct = acc[target]
+        two = ~direct & jnp.any(mid)
+        none = ~direct & ~two & ~(jnp.any(acc) & jnp.any(t_row))
+        neg = jnp.full((m + 1,), -1, jnp.int32)
+        seq = jnp.where(two, neg.at[0].set(a).at[1].set(target), neg)
+        seq = jnp.where(direct, neg.at[0].set(target), seq)
+        n = jnp.where(direct, 1, jnp.where(two, 2, 0)).astype(jnp.int32)
+        return seq, n, ~direct & ~two & ~none
+
+    def base_step(self, scene, st: _State, plan=None) -> _State:
+        """One pick of BasePlanner (Alg. 3 lines 4-19) or of a baseline's removal list.
+
+        `plan`: optional (seq, n), the `compute_plan` of this state computed by the caller
+        (the refilling scheduler takes it from `short_plan` where that is exact).
+        """
         shelf, robot, camera, xy, radius, height, valid, target = scene
         m, s = xy.shape[0], self.s
-        seq, n = self.compute_plan(scene, st)
+        seq, n = self.compute_plan(scene, st) if plan is None else plan
         # A plan recomputed after a path-following pick is that pick's "replanned" event (the
         # first plan after the Case III search is not).
         last = jnp.maximum(st.n_exec - 1, 0)
@@ -260,7 +300,29 @@ def _where_lanes(mask, a, b):
     )
 
 
-def _run_slots(step, finished, scenes, states, slots: int, prepare=None, refill_cap=None):
+def _compacted(fn, use, args, chunk: int):
+    """`vmap(fn)(*args)` on the lanes where `use` (others: zeros), `chunk` lanes at a time:
+    the cost follows the number of such lanes, not the number of lanes."""
+    lanes_n = use.shape[0]
+    take = lambda tree, idx: jax.tree_util.tree_map(lambda a: a[idx], tree)  # noqa: E731
+    shapes = jax.eval_shape(jax.vmap(fn), *take(args, jnp.zeros((chunk,), jnp.int32)))
+    out0 = jax.tree_util.tree_map(lambda a: jnp.zeros((lanes_n,) + a.shape[1:], a.dtype), shapes)
+    count = jnp.sum(use).astype(jnp.int32)
+    (order,) = jnp.nonzero(use, size=lanes_n, fill_value=0)
+
+    def body(i, out):
+        pos = i * chunk + jnp.arange(chunk, dtype=jnp.int32)
+        lanes = order[jnp.minimum(pos, lanes_n - 1)]
+        res = jax.vmap(fn)(*take(args, lanes))
+        dest = jnp.where(pos < count, lanes, lanes_n)  # out of range: dropped
+        return jax.tree_util.tree_map(lambda o, r: o.at[dest].set(r, mode="drop"), out, res)
+
+    return jax.lax.fori_loop(0, (count + chunk - 1) // chunk, body, out0)
+
+
+def _run_slots(
+    step, finished, scenes, states, slots: int, prepare=None, refill_cap=None, planned=None
+):
     """Runs `step` until `finished` on every (scene, state) with a fixed pool of `slots` lanes.
 
     Only the runs not finished at the start are queued. Each iteration first loads queued runs
@@ -276,6 +338,10 @@ def _run_slots(step, finished, scenes, states, slots: int, prepare=None, refill_
         prepare: optional scene -> extra, computed once when a run is loaded into a lane (kept
             in the lane while the run lasts); at most `refill_cap` runs are loaded per
             iteration, so that only `refill_cap` lanes pay for it.
+        planned: optional (short, need, full) for a `step(scene, extra, state, plan)` that
+            takes its plan from outside: `short(scene, state) -> (seq, n, inexact)` for every
+            lane, `need(state)` whether the step uses a plan at all, and `full(scene, state) ->
+            (seq, n)` computed (`_compacted`) only on the lanes where both are set.
     """
     b = states.done.shape[0]
     take = lambda tree, idx: jax.tree_util.tree_map(lambda a: a[idx], tree)  # noqa: E731
@@ -325,7 +391,16 @@ def _run_slots(step, finished, scenes, states, slots: int, prepare=None, refill_
         nxt = nxt + n_new
         # Advance the busy lanes; write finished runs to their rows (others: dropped).
         busy = idx >= 0
-        stepped = jax.vmap(step)(lane_scene, lane_extra, lane_state)
+        if planned is None:
+            stepped = jax.vmap(step)(lane_scene, lane_extra, lane_state)
+        else:
+            short, need, full = planned
+            seq, n, use = jax.vmap(short)(lane_scene, lane_state)
+            use = busy & use & jax.vmap(need)(lane_state)
+            seq_f, n_f = _compacted(full, use, (lane_scene, lane_state), max(1, slots // 4))
+            seq = jnp.where(use[:, None], seq_f, seq)
+            n = jnp.where(use, n_f, n)
+            stepped = jax.vmap(step)(lane_scene, lane_extra, lane_state, (seq, n))
         lane_state = _where_lanes(busy, stepped, lane_state)
         done = busy & jax.vmap(finished)(lane_scene, lane_state)
         rows_out = jnp.where(done, idx, b)
@@ -371,9 +446,17 @@ def _run_batch(scenes, settings: PlannerSettings, tg: TGraphSettings, n_half: in
             return jax.lax.while_loop(lambda x: ~x.done, lambda x: mach.base_step(sc, x), st)
 
         return jax.vmap(base_all)(scenes, states)
-    return _run_slots(
-        lambda sc, _, st: mach.base_step(sc, st), lambda sc, st: st.done, scenes, states, slots
-    )
+    planned = None
+    if mach.has_short_path():
+        planned = (
+            mach.short_plan,
+            lambda st: st.stale & ~st.done,
+            lambda sc, st: mach.compute_plan(sc, st),
+        )
+        step = lambda sc, _, st, plan: mach.base_step(sc, st, plan)  # noqa: E731
+    else:
+        step = lambda sc, _, st: mach.base_step(sc, st)  # noqa: E731
+    return _run_slots(step, lambda sc, st: st.done, scenes, states, slots, planned=planned)
 
 
 def _vfh_order_one(blockers, robot, xy, target):

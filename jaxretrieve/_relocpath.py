@@ -246,19 +246,33 @@ class RelocPathResult:
 
 
 def _bfs_hops(adj: jax.Array, src: jax.Array) -> jax.Array:
-    """Hop counts from `src` along edges adj[u, v] (u -> v); unreached nodes get n (N nodes)."""
+    """Hop counts from `src` along edges adj[u, v] (u -> v); unreached nodes get n (N nodes).
+
+    Stops when the frontier is empty (at most N - 1 levels): later levels would change nothing.
+    """
     n = adj.shape[0]
     nodes = jnp.arange(n, dtype=jnp.int32)
     frontier0 = nodes == src
     dist0 = jnp.where(frontier0, 0, n).astype(jnp.int32)
 
-    def body(k, carry):
-        dist, frontier = carry
-        nxt = jnp.any(adj & frontier[:, None], axis=0) & (dist == n)
-        return jnp.where(nxt, k + 1, dist), nxt
+    def cond(carry):
+        k, _, frontier = carry
+        return (k < n - 1) & jnp.any(frontier)
 
-    dist, _ = jax.lax.fori_loop(0, n - 1, body, (dist0, frontier0))
+    def body(carry):
+        k, dist, frontier = carry
+        nxt = jnp.any(adj & frontier[:, None], axis=0) & (dist == n)
+        return k + 1, jnp.where(nxt, k + 1, dist), nxt
+
+    _, dist, _ = jax.lax.while_loop(cond, body, (jnp.int32(0), dist0, frontier0))
     return dist
+
+
+def segment_lengths(node_xy: jax.Array) -> jax.Array:
+    """(N, N) float32 Euclidean lengths between the nodes (the one formula RelocPath uses)."""
+    xy = node_xy.astype(jnp.float32)
+    diff = xy[:, None, :] - xy[None, :, :]
+    return jnp.sqrt(jnp.sum(diff * diff, axis=-1))
 
 
 def _reloc_path_one(adjacency: jax.Array, node_xy: jax.Array, target: jax.Array):
@@ -287,10 +301,8 @@ def _reloc_path_one(adjacency: jax.Array, node_xy: jax.Array, target: jax.Array)
     # Min-hop DAG: the edges on some min-hop path (none when the target is unreachable).
     dag = adj & (dist_r[:, None] + 1 + dist_t[None, :] == hops) & reachable
 
-    xy = node_xy.astype(jnp.float32)
-    diff = xy[:, None, :] - xy[None, :, :]
-    seg = jnp.sqrt(jnp.sum(diff * diff, axis=-1))
-    seg = jnp.where(dag, seg, jnp.inf)  # also hides non-finite padding positions
+    # The mask also hides non-finite padding positions.
+    seg = jnp.where(dag, segment_lengths(node_xy), jnp.inf)
     is_t = jnp.arange(n) == t
 
     def relax(_, cost):
@@ -298,18 +310,19 @@ def _reloc_path_one(adjacency: jax.Array, node_xy: jax.Array, target: jax.Array)
         return jnp.where(is_t, 0.0, new)
 
     cost0 = jnp.where(is_t, 0.0, jnp.inf).astype(jnp.float32)
-    cost = jax.lax.fori_loop(0, m, relax, cost0)  # L <= M relaxations reach every DAG node
-
     n_relocated = jnp.where(reachable, hops, 0).astype(jnp.int32)
+    # Every min-hop DAG path to the target has L = n_relocated edges, so after L relaxations
+    # each DAG node's cost is final (its successors' costs were final one step earlier) and
+    # further relaxations change no bit: L of them (<= M) give the fixed point.
+    cost = jax.lax.fori_loop(0, jnp.minimum(n_relocated, m), relax, cost0)
 
     def walk(k, carry):
         v, seq = carry
-        active = k < n_relocated
         w = jnp.argmin(seg[v] + cost).astype(jnp.int32)  # first minimum = smallest index
-        seq = seq.at[k].set(jnp.where(active, w, -1))
-        return jnp.where(active, w, v), seq
+        return w, seq.at[k].set(w)
 
-    _, seq = jax.lax.fori_loop(0, m, walk, (robot, jnp.full((m,), -1, jnp.int32)))
+    # The first n_relocated steps of the walk; the rest of the sequence stays -1.
+    _, seq = jax.lax.fori_loop(0, n_relocated, walk, (robot, jnp.full((m,), -1, jnp.int32)))
     return seq, n_relocated, reachable
 
 
