@@ -25,15 +25,16 @@ def git_state(path: str | os.PathLike | None = None) -> dict:
         }
     where = Path(path) if path else Path(__file__).resolve().parent
     try:
-        run = lambda *a: (
-            subprocess.run(  # noqa: E731
+
+        def run(*a: str) -> str:
+            return subprocess.run(
                 ["git", "-C", str(where), *a],
                 capture_output=True,
                 text=True,
                 timeout=10,
                 check=True,
             ).stdout
-        )
+
         commit = run("rev-parse", "HEAD").strip()
         dirty = bool(run("status", "--porcelain", "--untracked-files=no").strip())
     except (OSError, subprocess.SubprocessError):

@@ -1,4 +1,4 @@
-"""Dev benchmark: layouts / reduction forms of the `vfh` kernel, side by side on one device.
+"""Dev benchmark: the forms of the `vfh` obstacle loop, side by side on one device.
 
     python -m bench.vfh_variants [--batch 65536] [--n-objects 20]
 
@@ -32,30 +32,36 @@ def main(argv=None) -> int:
         f"walls={settings.side_points},{settings.back_points}"
     )
     ref = None
-    for k_major in (False, True):
-        for variadic in (False, True):
-            one = lambda sh, rb, xy, r, ok: _tgraph._tgraph_vfh_one(  # noqa: E731
-                sh, rb, xy, r, ok, settings, k_major=k_major, variadic=variadic
-            )
-            fn = jax.jit(lambda b: jax.vmap(one)(b.shelf_size, b.robot_xy, b.xy, b.radius, b.valid))
-            compiled = fn.lower(batch).compile()
-            text = compiled.as_text()
-            n_fusions = text.count("fusion(") if text else -1
-            out = compiled(batch).block_until_ready()
-            if ref is None:
-                ref = np.asarray(out)
-            same = np.array_equal(np.asarray(out), ref)
-            ts = []
-            for _ in range(args.repeats):
-                t0 = time.perf_counter()
-                compiled(batch).block_until_ready()
-                ts.append(time.perf_counter() - t0)
-            rate = args.batch / float(np.median(ts))
-            print(
-                f"k_major={k_major!s:5} variadic={variadic!s:5} {rate:12.0f} graphs/s "
-                f"fusions={n_fusions} same={same}",
-                flush=True,
-            )
+    for layout, variadic in (
+        ("reduce", False),
+        ("reduce", True),
+        ("k_major", True),
+        ("unrolled", True),
+    ):
+        one = lambda sh, rb, xy, r, ok, lay=layout, var=variadic: _tgraph._tgraph_vfh_one(  # noqa: E731
+            sh, rb, xy, r, ok, settings, layout=lay, variadic=var
+        )
+        fn = jax.jit(
+            lambda b, one=one: jax.vmap(one)(b.shelf_size, b.robot_xy, b.xy, b.radius, b.valid)
+        )
+        compiled = fn.lower(batch).compile()
+        text = compiled.as_text()
+        n_fusions = text.count("fusion(") if text else -1
+        out = compiled(batch).block_until_ready()
+        if ref is None:
+            ref = np.asarray(out)
+        same = np.array_equal(np.asarray(out), ref)
+        ts = []
+        for _ in range(args.repeats):
+            t0 = time.perf_counter()
+            compiled(batch).block_until_ready()
+            ts.append(time.perf_counter() - t0)
+        rate = args.batch / float(np.median(ts))
+        print(
+            f"layout={layout:8} variadic={variadic!s:5} {rate:12.0f} graphs/s "
+            f"fusions={n_fusions} same={same}",
+            flush=True,
+        )
     return 0
 
 

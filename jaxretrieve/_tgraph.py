@@ -69,15 +69,17 @@ class TGraphSettings:
         return resolve_settings(scenes, self)
 
 
-KERNEL_LAYOUTS = {"cpu": "reduce"}
-"""Form of the obstacle loop of both rules per JAX backend (default "unrolled"): "reduce" builds
-the (pairs, obstacles) array and reduces it; "unrolled" keeps one pair per element and unrolls
-the obstacles. Both give the same bits; bench/vfh_variants.py times them on a device."""
+KERNEL_LAYOUTS: dict[str, str] = {}
+"""Form of the obstacle loop of both rules per JAX backend (default "reduce"): "reduce" builds
+the (pairs, obstacles) array and reduces it over the obstacles; "unrolled" keeps one pair per
+element and unrolls the obstacles (no reduction; on this project's 2-core CPU 3-4x slower,
+not yet timed on a GPU). Both give the same bits (tests). `python -m bench.vfh_variants` times
+the forms on a device; set e.g. `KERNEL_LAYOUTS["gpu"] = "unrolled"` where it wins."""
 
 
 def kernel_layout() -> str:
     """The obstacle-loop form for the default backend (read at trace time)."""
-    return KERNEL_LAYOUTS.get(jax.default_backend(), "unrolled")
+    return KERNEL_LAYOUTS.get(jax.default_backend(), "reduce")
 
 
 def _scene_radius_stats(radius, valid):
@@ -167,9 +169,9 @@ def _vfh_free(
 
     Angles are in direction steps; per (source, goal, obstacle) the blocked candidates form an
     index range turned into a 60-bit mask (two uint32 words), ORed over obstacles. `layout`
-    ("unrolled", the default; "reduce": an (S, T, K) array reduced over K; "k_major": (K, S, T))
-    and `variadic` select the form XLA compiles (all give the same bits; bench/vfh_variants.py
-    times them).
+    (None: `kernel_layout()`; "reduce": an (S, T, K) array reduced over K; "k_major": (K, S, T);
+    "unrolled": (S, T) with the K obstacles unrolled) and `variadic` select the form XLA
+    compiles (all give the same bits; bench/vfh_variants.py times them).
     Pairs with s == t or padded nodes are not masked here (see `_tgraph_vfh_one`).
     """
     m = xy.shape[0]

@@ -565,11 +565,17 @@ def test_motion_ompl_rows_trajectories_and_workers(tmp_path):
 # the pipeline (kernels of the next batch during conversion, threaded Parquet encoding) must
 # not change a byte. Parquet files name their writer, so the pin holds for this pyarrow only.
 PINNED_PYARROW = "26.0.1"
-PINNED_SHARDS = {
-    "data/n12-shard00000.parquet": "7d5f289262226b7dfe76eb93d70a00520c4f11703c095a3c84df3dafbfda0bfd",
-    "data/n12-shard00001.parquet": "9beb9e4bc82ea432e63a1bb6747a438844806cfaf5622f4529b98d0e50da12b8",
-    "data/n12-shard00002.parquet": "eb494a54b3220705f641033e6367ae501a7981c745f5a77edc154535595f36d3",
-}
+PINNED_SHARDS = dict(
+    zip(
+        (f"data/n12-shard{k:05d}.parquet" for k in range(3)),
+        (
+            "7d5f289262226b7dfe76eb93d70a00520c4f11703c095a3c84df3dafbfda0bfd",
+            "9beb9e4bc82ea432e63a1bb6747a438844806cfaf5622f4529b98d0e50da12b8",
+            "eb494a54b3220705f641033e6367ae501a7981c745f5a77edc154535595f36d3",
+        ),
+        strict=True,
+    )
+)
 
 
 def test_shards_match_pinned_sha256(ref):
