@@ -1,9 +1,11 @@
-"""Dev benchmark: the forms of the `vfh` obstacle loop, side by side on one device.
+"""Dev benchmark: the two forms of the T-graph obstacle loop, side by side on one device.
 
-    python -m bench.vfh_variants [--batch 65536] [--n-objects 20]
+    python -m bench.vfh_variants [--batch 262144] [--n-objects 20] [--rules vfh swept]
 
-Prints graphs/s per variant and the number of fused kernels XLA emitted (a kernel count above
-the minimum means per-(pair, obstacle) intermediates go through device memory).
+For each rule, times the "reduce" form (a (pairs, obstacles) array reduced over the obstacles,
+the default) and the "unrolled" form (one pair per element, obstacles unrolled), checks that
+they give the same bits and prints the number of fusions XLA emitted. Set
+`jaxretrieve.geometry._tgraph.KERNEL_LAYOUTS[backend]` to the faster one.
 """
 
 from __future__ import annotations
@@ -16,52 +18,46 @@ import jax
 import numpy as np
 
 import jaxretrieve as jr
-from jaxretrieve import _tgraph
+from jaxretrieve.geometry import _tgraph
 
 
 def main(argv=None) -> int:
     p = argparse.ArgumentParser()
     p.add_argument("--batch", type=int, default=65536)
     p.add_argument("--n-objects", type=int, default=20)
+    p.add_argument("--rules", nargs="+", default=["vfh", "swept"])
     p.add_argument("--repeats", type=int, default=10)
     args = p.parse_args(argv)
     batch = jr.sample_scenes(0, args.batch, args.n_objects)
-    settings = dataclasses.replace(jr.TGraphSettings("vfh").resolve(batch), chunk=0)
-    print(
-        f"# {jax.devices()[0].device_kind} B={args.batch} N={args.n_objects} "
-        f"walls={settings.side_points},{settings.back_points}"
-    )
-    ref = None
-    for layout, variadic in (
-        ("reduce", False),
-        ("reduce", True),
-        ("k_major", True),
-        ("unrolled", True),
-    ):
-        one = lambda sh, rb, xy, r, ok, lay=layout, var=variadic: _tgraph._tgraph_vfh_one(  # noqa: E731
-            sh, rb, xy, r, ok, settings, layout=lay, variadic=var
-        )
-        fn = jax.jit(
-            lambda b, one=one: jax.vmap(one)(b.shelf_size, b.robot_xy, b.xy, b.radius, b.valid)
-        )
-        compiled = fn.lower(batch).compile()
-        text = compiled.as_text()
-        n_fusions = text.count("fusion(") if text else -1
-        out = compiled(batch).block_until_ready()
-        if ref is None:
-            ref = np.asarray(out)
-        same = np.array_equal(np.asarray(out), ref)
-        ts = []
-        for _ in range(args.repeats):
-            t0 = time.perf_counter()
-            compiled(batch).block_until_ready()
-            ts.append(time.perf_counter() - t0)
-        rate = args.batch / float(np.median(ts))
-        print(
-            f"layout={layout:8} variadic={variadic!s:5} {rate:12.0f} graphs/s "
-            f"fusions={n_fusions} same={same}",
-            flush=True,
-        )
+    print(f"# {jax.devices()[0].device_kind} B={args.batch} N={args.n_objects}")
+    for rule in args.rules:
+        settings = dataclasses.replace(jr.TGraphSettings(rule).resolve(batch), chunk=0)
+        one_rule = _tgraph._tgraph_vfh_one if rule == "vfh" else _tgraph._tgraph_swept_one
+        ref = None
+        for layout in ("reduce", "unrolled"):
+
+            def one(sh, rb, xy, r, ok, layout=layout):
+                return one_rule(sh, rb, xy, r, ok, settings, layout=layout)
+
+            fn = jax.jit(
+                lambda b, one=one: jax.vmap(one)(b.shelf_size, b.robot_xy, b.xy, b.radius, b.valid)
+            )
+            compiled = fn.lower(batch).compile()
+            text = compiled.as_text()
+            n_fusions = text.count("fusion(") if text else -1
+            out = np.asarray(compiled(batch).block_until_ready())
+            ref = out if ref is None else ref
+            ts = []
+            for _ in range(args.repeats):
+                t0 = time.perf_counter()
+                compiled(batch).block_until_ready()
+                ts.append(time.perf_counter() - t0)
+            rate = args.batch / float(np.median(ts))
+            print(
+                f"{rule:>5} layout={layout:8} {rate:12.0f} graphs/s fusions={n_fusions} "
+                f"same={np.array_equal(out, ref)}",
+                flush=True,
+            )
     return 0
 
 

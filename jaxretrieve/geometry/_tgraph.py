@@ -15,16 +15,28 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._scene import SceneBatch
+from .._util import map_chunked
+from ..scene._scene import SceneBatch
+from ._cone import CONE_RAD, N_DIRECTIONS, STEP_RAD, blocked_half_width, grown_radii
 
-__all__ = ["EDGE_RULES", "TGraphSettings", "tgraph", "tgraph_kernel", "wall_point_counts"]
+__all__ = [
+    "EDGE_RULES",
+    "TGraphSettings",
+    "resolve_tgraph_settings",
+    "tgraph",
+    "accessible_one",
+    "radius_stats",
+    "tgraph_kernel",
+    "tgraph_one",
+    "wall_counts",
+    "wall_disks",
+    "wall_point_counts",
+]
 
 EDGE_RULES = ("vfh", "swept")
+"""Names of the T-graph edge rules (DESIGN.md "T-graph")."""
 
-N_DIRECTIONS = 60
-"""Candidate directions of the `vfh` rule, evenly spaced over [-CONE, +CONE] (both ends)."""
-CONE_RAD = math.radians(30.0)
-_STEP_RAD = 2.0 * CONE_RAD / (N_DIRECTIONS - 1)
+_STEP_RAD = STEP_RAD
 _ALL_LO = np.uint32(0xFFFFFFFF)  # directions 0..31
 _ALL_HI = np.uint32((1 << (N_DIRECTIONS - 32)) - 1)  # directions 32..59
 
@@ -32,6 +44,10 @@ _ALL_HI = np.uint32((1 << (N_DIRECTIONS - 32)) - 1)  # directions 32..59
 @dataclasses.dataclass(frozen=True)
 class TGraphSettings:
     """Static settings of the T-graph kernels (hashable: a static argument under jit).
+
+    The one home of the edge rule, r_r and r_s and of their defaults; `PlannerSettings.tgraph`
+    nests it. The default r_r and r_s are the values inside the authors' collision check (the
+    paper's text says 0.05 and 0.005: DESIGN.md, "T-graph").
 
     Attributes:
         edge_rule: "vfh" (default, the paper's check) or "swept" (exact swept disk).
@@ -66,7 +82,7 @@ class TGraphSettings:
 
     def resolve(self, scenes: SceneBatch) -> TGraphSettings:
         """These settings with the static wall-disk bounds that `scenes` needs (host sync)."""
-        return resolve_settings(scenes, self)
+        return resolve_tgraph_settings(self, scenes)
 
 
 KERNEL_LAYOUTS: dict[str, str] = {}
@@ -82,14 +98,14 @@ def kernel_layout() -> str:
     return KERNEL_LAYOUTS.get(jax.default_backend(), "reduce")
 
 
-def _scene_radius_stats(radius, valid):
+def radius_stats(radius, valid):
     n = jnp.sum(valid)
     r_max = jnp.max(jnp.where(valid, radius, 0.0))
     r_bar = jnp.sum(jnp.where(valid, radius, 0.0)) / jnp.maximum(n, 1)
     return r_max, r_bar
 
 
-def _wall_counts(shelf_size, r_bar):
+def wall_counts(shelf_size, r_bar):
     """Disks per side (left/right) and back wall: ceil(L / g), g = 4 r_bar."""
     g = 4.0 * r_bar
     safe_g = jnp.where(g > 0, g, 1.0)
@@ -98,11 +114,11 @@ def _wall_counts(shelf_size, r_bar):
     return jnp.where(g > 0, n_side, 0), jnp.where(g > 0, n_back, 0)
 
 
-def _wall_disks(shelf_size, r_bar, side_points: int, back_points: int):
+def wall_disks(shelf_size, r_bar, side_points: int, back_points: int):
     """Wall disk centres (K_w, 2), radii (K_w,) and validity (K_w,) of one scene."""
     width, depth = shelf_size[0], shelf_size[1]
     g = 4.0 * r_bar
-    n_side, n_back = _wall_counts(shelf_size, r_bar)
+    n_side, n_back = wall_counts(shelf_size, r_bar)
 
     def chain(n, count, start, end):
         i = jnp.arange(count, dtype=jnp.float32)
@@ -162,28 +178,26 @@ def _vfh_free(
     dst: np.ndarray,
     *,
     layout: str | None = None,
-    variadic: bool = True,
 ):
     """(len(src), len(dst)) bool: some candidate direction of the `vfh` cone from node src[i]
     towards node dst[j] is clear, for static node index lists `src`, `dst` (node M = robot).
 
     Angles are in direction steps; per (source, goal, obstacle) the blocked candidates form an
-    index range turned into a 60-bit mask (two uint32 words), ORed over obstacles. `layout`
-    (None: `kernel_layout()`; "reduce": an (S, T, K) array reduced over K; "k_major": (K, S, T);
-    "unrolled": (S, T) with the K obstacles unrolled) and `variadic` select the form XLA
-    compiles (all give the same bits; bench/vfh_variants.py times them).
+    index range turned into a 60-bit mask (two uint32 words), ORed over obstacles: `layout`
+    "reduce" (one fused variadic reduction over the trailing obstacle axis of (S, T, K)) or
+    "unrolled" ((S, T) with the K obstacles unrolled); None: `kernel_layout()`. Same bits.
     Pairs with s == t or padded nodes are not masked here (see `_tgraph_vfh_one`).
     """
     m = xy.shape[0]
     r_r, r_s = settings.robot_size, settings.safety_margin
-    r_max, r_bar = _scene_radius_stats(radius, valid)
-    wall_xy, wall_r, wall_ok = _wall_disks(
+    r_max, r_bar = radius_stats(radius, valid)
+    wall_xy, wall_r, wall_ok = wall_disks(
         shelf_size, r_bar, settings.side_points, settings.back_points
     )
     nodes = jnp.concatenate([xy, robot_xy[None, :]], axis=0)  # (M + 1, 2)
     obs_xy = jnp.concatenate([xy, wall_xy], axis=0)  # (K, 2): objects first, then wall disks
     obs_ok = jnp.concatenate([valid, wall_ok])
-    rho = r_r + r_s + r_max + jnp.concatenate([radius, wall_r])  # (K,) grown radii
+    rho = grown_radii(jnp, radius, wall_r, r_r, r_s, r_max)  # (K,)
     # Node id of each obstacle (-1 for wall disks): s and t are never their own obstacles.
     obs_node = jnp.concatenate([jnp.arange(m), jnp.full(wall_ok.shape, -1)])
     src_idx, dst_idx = jnp.asarray(src), jnp.asarray(dst)
@@ -193,8 +207,7 @@ def _vfh_free(
     v = obs_xy[None, :, :] - src_xy[:, None, :]  # (S, K, 2)
     d_sk = jnp.sqrt(v[..., 0] ** 2 + v[..., 1] ** 2)
     bearing_sk = jnp.arctan2(v[..., 1], v[..., 0]) / _STEP_RAD
-    ratio = rho[None, :] / jnp.where(d_sk > 0, d_sk, 1.0)
-    half = jnp.where(rho[None, :] >= d_sk, jnp.pi / 2, jnp.arcsin(jnp.minimum(ratio, 1.0)))
+    half = blocked_half_width(jnp, rho[None, :], d_sk)
     # An obstacle that is padding, or the source itself, blocks nothing: an empty interval.
     usable = obs_ok[None, :] & (obs_node[None, :] != src_idx[:, None])
     half_sk = jnp.where(usable, half / _STEP_RAD, -4.0 * _TURN_STEPS)
@@ -207,12 +220,12 @@ def _vfh_free(
     heading_st = jnp.arctan2(e[..., 1], e[..., 0]) / _STEP_RAD
     d_max = d_st + r_r + r_s
 
-    considered_t = obs_node[None, :] != dst_idx[:, None]  # (T, K): t is never its own obstacle
     if (layout or kernel_layout()) == "unrolled":
         # One (s, t) pair per element, obstacles unrolled: XLA emits one elementwise loop whose
         # every element ORs its K masks in registers (no reduction tree, no idle lanes, the
-        # (s, k) terms read once per k instead of recomputed per (s, t, k)). Same float ops as
-        # the "reduce" layout, so the same bits.
+        # (s, k) terms read once per k instead of recomputed per (s, t, k)). The same float
+        # operations as below, so the same bits.
+        considered_t = obs_node[None, :] != dst_idx[:, None]  # (T, K)
         blocked_lo = blocked_hi = None
         for k in range(obs_xy.shape[0]):
             beta = bearing_sk[:, k : k + 1] - heading_st  # (S, T)
@@ -231,20 +244,11 @@ def _vfh_free(
         return (blocked_lo != _ALL_LO) | (blocked_hi != _ALL_HI)
 
     # Per (s, t, k): bearing of k seen from s relative to s -> t, wrapped to half a turn, and
-    # the candidate indices it blocks, [lo, hi].
-    k_major = layout == "k_major"
-    if k_major:  # (K, S, T)
-        ex = lambda a_sk: jnp.transpose(a_sk)[:, :, None]  # noqa: E731
-        pair = lambda a_st: a_st[None, :, :]  # noqa: E731
-        k_of = obs_node[:, None, None]
-        t_of = dst_idx[None, None, :]
-        axis = 0
-    else:  # (S, T, K)
-        ex = lambda a_sk: a_sk[:, None, :]  # noqa: E731
-        pair = lambda a_st: a_st[:, :, None]  # noqa: E731
-        k_of = obs_node[None, None, :]
-        t_of = dst_idx[None, :, None]
-        axis = 2
+    # the candidate indices it blocks, [lo, hi]; arrays (S, T, K).
+    ex = lambda a_sk: a_sk[:, None, :]  # noqa: E731
+    pair = lambda a_st: a_st[:, :, None]  # noqa: E731
+    k_of = obs_node[None, None, :]
+    t_of = dst_idx[None, :, None]
     beta = ex(bearing_sk) - pair(heading_st)
     beta = jnp.where(beta > _TURN_STEPS / 2, beta - _TURN_STEPS, beta)
     beta = jnp.where(beta < -_TURN_STEPS / 2, beta + _TURN_STEPS, beta)
@@ -253,11 +257,7 @@ def _vfh_free(
     lo = jnp.where(considered, lo, N_DIRECTIONS).astype(jnp.int32)  # not considered: empty
     hi = jnp.clip(jnp.floor(beta + ex(hi_off)), -1, N_DIRECTIONS - 1).astype(jnp.int32)
     word_lo, word_hi = _range_words(lo, hi)
-    if variadic:
-        blocked_lo, blocked_hi = _or_reduce((word_lo, word_hi), axis)
-    else:
-        blocked_lo = jax.lax.reduce(word_lo, np.uint32(0), jax.lax.bitwise_or, (axis,))
-        blocked_hi = jax.lax.reduce(word_hi, np.uint32(0), jax.lax.bitwise_or, (axis,))
+    blocked_lo, blocked_hi = _or_reduce((word_lo, word_hi), 2)
     return (blocked_lo != _ALL_LO) | (blocked_hi != _ALL_HI)
 
 
@@ -270,16 +270,12 @@ def _tgraph_vfh_one(
     settings: TGraphSettings,
     *,
     layout: str | None = None,
-    variadic: bool = True,
 ):
     """Adjacency (M+1, M+1) of one scene under the `vfh` rule: an edge needs a clear direction
     both ways (s -> t and t -> s)."""
     m = xy.shape[0]
     every = np.arange(m + 1)
-    free = _vfh_free(
-        shelf_size, robot_xy, xy, radius, valid, settings, every, every,
-        layout=layout, variadic=variadic,
-    )  # fmt: skip
+    free = _vfh_free(shelf_size, robot_xy, xy, radius, valid, settings, every, every, layout=layout)
     node_ok = jnp.concatenate([valid, jnp.ones((1,), bool)])
     pair_ok = node_ok[:, None] & node_ok[None, :] & ~jnp.eye(m + 1, dtype=bool)
     return free & free.T & pair_ok
@@ -299,6 +295,20 @@ def accessible_one(shelf_size, robot_xy, xy, radius, valid, settings: TGraphSett
     return _swept_edges(shelf_size, robot_xy, xy, radius, valid, settings, robot_row=True)
 
 
+def node_row_one(shelf_size, robot_xy, xy, radius, valid, settings: TGraphSettings, node):
+    """(M,) bool: the T-graph row of object slot `node` (traced) to the objects, `vfh` rule.
+
+    Equals `tgraph(...)[node, :M]` at O(M K) instead of O(M^2 K) cost (the same cone tests).
+    """
+    if settings.edge_rule != "vfh":
+        raise ValueError("node_row_one: the `vfh` rule only")
+    m = xy.shape[0]
+    objs, t = np.arange(m), jnp.asarray(node)[None]
+    out = _vfh_free(shelf_size, robot_xy, xy, radius, valid, settings, t, objs)[0]
+    back = _vfh_free(shelf_size, robot_xy, xy, radius, valid, settings, objs, t)[:, 0]
+    return out & back & valid & valid[node] & (objs != node)
+
+
 def _pair_tables(s: int):
     """Static upper-triangle pair lists and the (S, S) map from node pair to pair id."""
     iu, ju = np.triu_indices(s, 1)
@@ -315,7 +325,7 @@ def _swept_edges(
     pairs (k, robot) for k < M (M,) bool."""
     m = xy.shape[0]
     r_r, r_s = settings.robot_size, settings.safety_margin
-    r_max, _ = _scene_radius_stats(radius, valid)
+    r_max, _ = radius_stats(radius, valid)
     r_g = r_max + r_r + r_s
     nodes = jnp.concatenate([xy, robot_xy[None, :]], axis=0)
     node_ok = jnp.concatenate([valid, jnp.ones((1,), bool)])
@@ -326,8 +336,7 @@ def _swept_edges(
     a, b = nodes[iu], nodes[ju]  # (P, 2) each, i < j
     ab = b - a
     len2 = jnp.maximum(ab[:, 0] ** 2 + ab[:, 1] ** 2, 1e-30)
-    reach = r_g + radius  # (K,)
-    reach2 = reach**2
+    reach2 = (r_g + radius) ** 2  # (K,)
     if (layout or kernel_layout()) == "unrolled":
         # One pair per element, obstacles unrolled (see `_vfh_free`); the same float ops.
         # Pairs that touch obstacle k (k == i or j) never test it: static, so they are skipped.
@@ -371,6 +380,12 @@ def _tgraph_swept_one(
     return jnp.concatenate([edge, jnp.zeros((1,), bool)])[pair_id]
 
 
+def tgraph_one(shelf_size, robot_xy, xy, radius, valid, settings: TGraphSettings):
+    """Adjacency (M+1, M+1) of one scene (the objects in `valid`) under `settings.edge_rule`."""
+    one = _tgraph_vfh_one if settings.edge_rule == "vfh" else _tgraph_swept_one
+    return one(shelf_size, robot_xy, xy, radius, valid, settings)
+
+
 @partial(jax.jit, static_argnames=("settings",))
 def tgraph_kernel(scenes: SceneBatch, settings: TGraphSettings) -> jax.Array:
     """Jitted batched T-graph, bool (B, M+1, M+1), for use inside other jitted code.
@@ -378,19 +393,14 @@ def tgraph_kernel(scenes: SceneBatch, settings: TGraphSettings) -> jax.Array:
     No checks and no host synchronisation: `settings` must come from `settings.resolve(scenes)`
     (for `vfh` it carries the static wall-disk counts). See `tgraph` for the convenience layer.
     """
-    one = _tgraph_vfh_one if settings.edge_rule == "vfh" else _tgraph_swept_one
     args = (scenes.shelf_size, scenes.robot_xy, scenes.xy, scenes.radius, scenes.valid)
-    batched = jax.vmap(lambda sh, rb, xy, r, ok: one(sh, rb, xy, r, ok, settings))
-    b = scenes.xy.shape[0]
-    if settings.chunk <= 0 or b <= settings.chunk:
-        return batched(*args)
-    return jax.lax.map(lambda a: one(*a, settings), args, batch_size=settings.chunk)
+    return map_chunked(lambda *a: tgraph_one(*a, settings), args, settings.chunk)
 
 
 @jax.jit
 def _max_wall_counts(scenes: SceneBatch):
-    _, r_bar = jax.vmap(_scene_radius_stats)(scenes.radius, scenes.valid)
-    n_side, n_back = jax.vmap(_wall_counts)(scenes.shelf_size, r_bar)
+    _, r_bar = jax.vmap(radius_stats)(scenes.radius, scenes.valid)
+    n_side, n_back = jax.vmap(wall_counts)(scenes.shelf_size, r_bar)
     return jnp.max(n_side), jnp.max(n_back)
 
 
@@ -400,14 +410,43 @@ def wall_point_counts(scenes: SceneBatch) -> tuple[int, int]:
     return int(n_side), int(n_back)
 
 
-def resolve_settings(scenes: SceneBatch, settings: TGraphSettings) -> TGraphSettings:
-    """Fills the static wall-disk bounds of `vfh` from the batch (rounded up to limit retraces)."""
+def resolve_tgraph_settings(
+    settings: TGraphSettings,
+    scenes: SceneBatch | None = None,
+    *,
+    subsets: bool = False,
+    radius_min: float | None = None,
+    shelf_max=None,
+) -> TGraphSettings:
+    """The one resolver of the static wall-disk bounds of the `vfh` kernels.
+
+    - `subsets=False`: the largest (side, back) counts the scenes of `scenes` need (T-graphs of
+      whole scenes; one host sync; `settings.chunk` kept).
+    - `subsets=True`: counts that hold for every subset of the objects (the planners remove
+      objects; r_bar >= the smallest radius), from the smallest valid radius and the largest
+      shelf of `scenes`, or from `radius_min` and `shelf_max` when given (e.g. the bounds of a
+      scene distribution); for the planners' one-scene kernels (`chunk=0`).
+
+    Counts are never lowered below those already in `settings`; `swept` needs none (0, 0).
+    """
+    if subsets:
+        settings = dataclasses.replace(settings, chunk=0)
     if settings.edge_rule != "vfh":
         return dataclasses.replace(settings, side_points=0, back_points=0)
-    n_side, n_back = wall_point_counts(scenes)
-    need_side = max(settings.side_points, n_side)
-    need_back = max(settings.back_points, n_back)
-    return dataclasses.replace(settings, side_points=need_side, back_points=need_back)
+    if not subsets:
+        n_side, n_back = wall_point_counts(scenes)
+    else:
+        if radius_min is None or shelf_max is None:
+            a = scenes.to_numpy()
+            radius_min = float(a["radius"][a["valid"]].min())
+            shelf_max = a["shelf_size"].max(axis=0)
+        side, back = wall_counts(jnp.asarray(shelf_max, jnp.float32), jnp.float32(radius_min))
+        n_side, n_back = int(side), int(back)
+    return dataclasses.replace(
+        settings,
+        side_points=max(settings.side_points, n_side),
+        back_points=max(settings.back_points, n_back),
+    )
 
 
 def _check_batch(scenes: SceneBatch) -> None:
@@ -418,9 +457,9 @@ def _check_batch(scenes: SceneBatch) -> None:
 
 def tgraph(
     scenes: SceneBatch,
-    edge_rule: str = "vfh",
-    robot_size: float = 0.035,
-    safety_margin: float = 0.002,
+    edge_rule: str = TGraphSettings.edge_rule,
+    robot_size: float = TGraphSettings.robot_size,
+    safety_margin: float = TGraphSettings.safety_margin,
 ) -> jax.Array:
     """Builds the T-graph of every scene (Alg. 1), batched and jit-compiled, on CPU or GPU.
 
@@ -428,9 +467,9 @@ def tgraph(
         scenes: a `SceneBatch` (B scenes padded to M slots).
         edge_rule: "vfh" (the paper's collision check, default) or "swept" (exact swept disk);
             DESIGN.md gives both rules.
-        robot_size: hand size r_r in metres (default 0.035, the authors' code; the paper's text
-            says 0.05).
-        safety_margin: r_s in metres (default 0.002; the paper's text says 0.005).
+        robot_size: hand size r_r in metres (default: `TGraphSettings`, the authors' code; the
+            paper's text says 0.05).
+        safety_margin: r_s in metres (default: `TGraphSettings`; the paper's text says 0.005).
 
     Returns:
         bool (B, M+1, M+1): node i < M is object slot i, node M is the robot; symmetric, no self
@@ -438,4 +477,4 @@ def tgraph(
     """
     _check_batch(scenes)
     settings = TGraphSettings(edge_rule, float(robot_size), float(safety_margin))
-    return tgraph_kernel(scenes, resolve_settings(scenes, settings))
+    return tgraph_kernel(scenes, resolve_tgraph_settings(settings, scenes))

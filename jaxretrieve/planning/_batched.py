@@ -15,19 +15,19 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from . import _perception as P
-from ._planners import (
-    PlannerSettings,
+from ..geometry._tgraph import TGraphSettings, accessible_one, resolve_tgraph_settings
+from ..perception import _perception as P
+from ..scene._scene import SceneBatch, pytree_dataclass
+from ._kernels import (
     corridor_one,
     graph_one,
     path_one,
-    planner_tgraph_settings,
+    short_path_one,
     vfh_blockers_one,
     vfh_half_width,
+    vfh_order_one,
 )
-from ._relocpath import segment_lengths
-from ._scene import SceneBatch, pytree_dataclass
-from ._tgraph import TGraphSettings, _vfh_free, accessible_one
+from ._settings import PlannerSettings
 
 __all__ = ["REPLANNED", "SEARCHED", "BatchPlanResult", "plan_batch"]
 
@@ -232,42 +232,19 @@ class _Machine:
             self.tg,
             self.n_half,
         )
-        return _vfh_order_one(blockers, robot, xy, target)
+        return vfh_order_one(blockers, robot, xy, target)
 
     def has_short_path(self) -> bool:
         """Whether `short_plan` applies: the proposed planner on the `vfh` rule."""
         return self.s.planner == "proposed" and self.tg.edge_rule == "vfh"
 
     def short_plan(self, scene, st: _State):
-        """RelocPath from the robot row and the target row alone: (seq (M+1,), n, need_full).
-
-        Exact whenever the min-hop path has at most 2 edges or no path exists, which the two
-        rows decide (O(M K) cone tests instead of the graph's O(M^2 K)): L = 1 iff the target
-        is accessible; L = 2 iff some accessible object is the target's neighbour, and then the
-        path is the one of `path_one` (smallest robot->a->target length, ties: smallest slot;
-        the same float32 sums); no path if the robot or the target has no neighbour. Otherwise
-        `need_full` is set and the caller computes `compute_plan` on the whole graph.
-        """
+        """`short_path_one` of the model: (seq (M+1,), n, need_full); where `need_full` is set
+        the plan must come from `compute_plan` (the whole graph)."""
         shelf, robot, camera, xy, radius, height, valid, target = scene
-        m = xy.shape[0]
         model = st.present & st.known
-        acc = accessible_one(shelf, robot, xy, radius, model, self.tg)  # (M,), & model
-        objs, t = np.arange(m), target[None]
-        out = _vfh_free(shelf, robot, xy, radius, model, self.tg, t, objs)[0]
-        back = _vfh_free(shelf, robot, xy, radius, model, self.tg, objs, t)[:, 0]
-        t_row = out & back & model & model[target] & (objs != target)  # edges (target, a)
-        seg = segment_lengths(jnp.concatenate([xy, robot[None, :]], axis=0))
-        mid = acc & t_row
-        via = jnp.where(mid, seg[m, :m] + (seg[:m, target] + 0.0), jnp.inf)
-        a = jnp.argmin(via).astype(jnp.int32)  # first minimum = smallest slot
-        direct = acc[target]
-        two = ~direct & jnp.any(mid)
-        none = ~direct & ~two & ~(jnp.any(acc) & jnp.any(t_row))
-        neg = jnp.full((m + 1,), -1, jnp.int32)
-        seq = jnp.where(two, neg.at[0].set(a).at[1].set(target), neg)
-        seq = jnp.where(direct, neg.at[0].set(target), seq)
-        n = jnp.where(direct, 1, jnp.where(two, 2, 0)).astype(jnp.int32)
-        return seq, n, ~direct & ~two & ~none
+        seq, n, exact = short_path_one(shelf, robot, xy, radius, model, target, self.tg)
+        return seq, n, ~exact
 
     def base_step(self, scene, st: _State, plan=None) -> _State:
         """One pick of BasePlanner (Alg. 3 lines 4-19) or of a baseline's removal list.
@@ -459,34 +436,6 @@ def _run_batch(scenes, settings: PlannerSettings, tg: TGraphSettings, n_half: in
     return _run_slots(step, lambda sc, st: st.done, scenes, states, slots, planned=planned)
 
 
-def _vfh_order_one(blockers, robot, xy, target):
-    """Iterative depth-first order of `_planners.vfh_order`: (seq (M+1,), length)."""
-    m = xy.shape[0]
-    key = jnp.linalg.norm(xy - robot[None, :], axis=1)
-    visited0 = jnp.zeros((m,), bool).at[target].set(True)
-    stack0 = jnp.full((m + 1,), -1, jnp.int32).at[0].set(target)
-    order0 = jnp.full((m + 1,), -1, jnp.int32)
-
-    def cond(c):
-        return c[2] > 0
-
-    def body(c):
-        visited, stack, sp, order, n = c
-        top = stack[sp - 1]
-        cand = blockers[top] & ~visited
-        # Next child: smallest (distance, index) among unvisited blockers.
-        child = jnp.argmin(jnp.where(cand, key, jnp.inf)).astype(jnp.int32)
-        has = jnp.any(cand)
-        push = (visited.at[child].set(True), stack.at[sp].set(child), sp + 1, order, n)
-        pop = (visited, stack.at[sp - 1].set(-1), sp - 1, order.at[n].set(top), n + 1)
-        return jax.tree_util.tree_map(lambda a, b: jnp.where(has, a, b), push, pop)
-
-    _, _, _, order, n = jax.lax.while_loop(
-        cond, body, (visited0, stack0, jnp.int32(1), order0, jnp.int32(0))
-    )
-    return order, n
-
-
 @partial(jax.jit, static_argnames=("settings", "tg", "n_half", "slots"))
 def _plan_batch_core(scenes: SceneBatch, settings, tg, n_half, slots):
     sc = (
@@ -515,9 +464,7 @@ def _plan_batch_core(scenes: SceneBatch, settings, tg, n_half, slots):
 
 def batch_tgraph_settings(scenes: SceneBatch, settings: PlannerSettings) -> TGraphSettings:
     """T-graph settings valid for every state a run over `scenes` can reach (host sync)."""
-    a = scenes.to_numpy()
-    radius_min = float(a["radius"][a["valid"]].min())
-    return planner_tgraph_settings(settings, radius_min, a["shelf_size"].max(axis=0))
+    return resolve_tgraph_settings(settings.tgraph, scenes, subsets=True)
 
 
 def default_slots(batch_size: int) -> int:
