@@ -911,9 +911,13 @@ class GenerateSummary:
         instances_skipped: rows of shards that were already complete (resume).
         shards_written, shards_skipped: shard counts.
         wall_s: wall time of the call.
-        kernel_s: sampling + T-graph + planning kernels (device time, summed over workers).
+        kernel_s: sampling + T-graph + planning kernels (dispatch and wait for the results,
+            summed over workers).
         host_s: device -> host copies and building the Arrow columns.
         write_s: Parquet encoding plus writing, fsync and rename of the files.
+
+    In one process the stages overlap (the next batch's kernels run during the conversion, and
+    shards are encoded on a thread pool), so the three busy times can sum past `wall_s`.
     """
 
     out_dir: str
