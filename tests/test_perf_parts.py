@@ -69,3 +69,18 @@ def test_compare_matches_rows_and_gives_speedups(tmp_path, capsys):
     assert "x2.50" in capsys.readouterr().out
     fn.write_text("not json\n")
     assert compare_main([str(fo), str(fn)]) == 2
+
+
+@pytest.mark.parametrize("case", ["I", pytest.param("III", marks=pytest.mark.slow)])
+def test_short_path_scheduler_equals_per_scene(case):
+    """The refilling scheduler with `short_path=True` (picks planned from the robot and target
+    rows where that is exact) gives the per-scene planner's plans."""
+    import jaxretrieve as jr
+
+    batch = jr.sample_scenes(3, 24, 16)
+    s = jr.PlannerSettings(case=case)
+    res = jr.plan_batch(batch, s, slots=8, short_path=True)
+    ex, init = res.executed_lists(), res.initial_lists()
+    for i in range(batch.batch_size):
+        r = jr.plan_scene(batch[i], s)
+        assert (r.executed, r.initial_plan) == (ex[i], init[i]), f"Case {case} scene {i}"

@@ -295,18 +295,22 @@ def accessible_one(shelf_size, robot_xy, xy, radius, valid, settings: TGraphSett
     return _swept_edges(shelf_size, robot_xy, xy, radius, valid, settings, robot_row=True)
 
 
-def node_row_one(shelf_size, robot_xy, xy, radius, valid, settings: TGraphSettings, node):
-    """(M,) bool: the T-graph row of object slot `node` (traced) to the objects, `vfh` rule.
-
-    Equals `tgraph(...)[node, :M]` at O(M K) instead of O(M^2 K) cost (the same cone tests).
-    """
+def robot_and_node_rows_one(
+    shelf_size, robot_xy, xy, radius, valid, settings: TGraphSettings, node
+):
+    """(2, M) bool: the T-graph rows of the robot node and of object slot `node` (traced) to
+    the objects, `vfh` rule: `tgraph(...)[[M, node], :M]` at O(M K) instead of O(M^2 K) cost
+    (the same cone tests, two calls of the cone kernel: out of both nodes, back into both)."""
     if settings.edge_rule != "vfh":
-        raise ValueError("node_row_one: the `vfh` rule only")
+        raise ValueError("robot_and_node_rows_one: the `vfh` rule only")
     m = xy.shape[0]
-    objs, t = np.arange(m), jnp.asarray(node)[None]
-    out = _vfh_free(shelf_size, robot_xy, xy, radius, valid, settings, t, objs)[0]
-    back = _vfh_free(shelf_size, robot_xy, xy, radius, valid, settings, objs, t)[:, 0]
-    return out & back & valid & valid[node] & (objs != node)
+    objs = np.arange(m)
+    two = jnp.stack([jnp.int32(m), jnp.asarray(node, jnp.int32)])
+    out = _vfh_free(shelf_size, robot_xy, xy, radius, valid, settings, two, objs)  # (2, M)
+    back = _vfh_free(shelf_size, robot_xy, xy, radius, valid, settings, objs, two).T
+    own = jnp.stack([jnp.ones((), bool), valid[node]])[:, None]
+    not_self = jnp.stack([jnp.ones((m,), bool), objs != node])
+    return out & back & valid[None, :] & own & not_self
 
 
 def _pair_tables(s: int):

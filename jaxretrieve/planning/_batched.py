@@ -390,7 +390,27 @@ def _run_slots(
     return jax.lax.while_loop(cond, body, carry0)[5]
 
 
-def _run_batch(scenes, settings: PlannerSettings, tg: TGraphSettings, n_half: int, slots: int):
+SHORT_PATH: dict[str, bool] = {}
+"""Per JAX backend (default False): whether the refilling scheduler plans a pick from the robot
+and target rows alone where that is exact (`short_path_one`) and builds the whole graph only for
+the other lanes. Same plans either way (tests). On this project's 2-core CPU it gave no gain
+(the two rows cost about half a graph there, not the fifth their cone-test count suggests);
+not yet timed on a GPU."""
+
+
+def short_path_default() -> bool:
+    """`SHORT_PATH` for the default backend (read at trace time)."""
+    return SHORT_PATH.get(jax.default_backend(), False)
+
+
+def _run_batch(
+    scenes,
+    settings: PlannerSettings,
+    tg: TGraphSettings,
+    n_half: int,
+    slots: int,
+    short: bool | None = None,
+):
     """All runs of the batch: vmapped init, Case III search phase, then the base phase."""
     mach = _Machine(settings, tg, n_half)
     states = jax.vmap(mach.init)(scenes)
@@ -424,7 +444,7 @@ def _run_batch(scenes, settings: PlannerSettings, tg: TGraphSettings, n_half: in
 
         return jax.vmap(base_all)(scenes, states)
     planned = None
-    if mach.has_short_path():
+    if mach.has_short_path() and (short_path_default() if short is None else short):
         planned = (
             mach.short_plan,
             lambda st: st.stale & ~st.done,
@@ -436,8 +456,8 @@ def _run_batch(scenes, settings: PlannerSettings, tg: TGraphSettings, n_half: in
     return _run_slots(step, lambda sc, st: st.done, scenes, states, slots, planned=planned)
 
 
-@partial(jax.jit, static_argnames=("settings", "tg", "n_half", "slots"))
-def _plan_batch_core(scenes: SceneBatch, settings, tg, n_half, slots):
+@partial(jax.jit, static_argnames=("settings", "tg", "n_half", "slots", "short"))
+def _plan_batch_core(scenes: SceneBatch, settings, tg, n_half, slots, short=None):
     sc = (
         scenes.shelf_size,
         scenes.robot_xy,
@@ -448,7 +468,7 @@ def _plan_batch_core(scenes: SceneBatch, settings, tg, n_half, slots):
         scenes.valid,
         scenes.target,
     )
-    st = _run_batch(sc, settings, tg, n_half, slots)
+    st = _run_batch(sc, settings, tg, n_half, slots, short)
     return BatchPlanResult(
         executed=st.executed,
         n_executed=st.n_exec,
@@ -480,6 +500,7 @@ def plan_batch(
     settings: PlannerSettings = PlannerSettings(),
     tg: TGraphSettings | None = None,
     slots: int | None = None,
+    short_path: bool | None = None,
 ) -> BatchPlanResult:
     """Task-level plans (motion always feasible) of every scene, batched and jit-compiled.
 
@@ -491,6 +512,8 @@ def plan_batch(
         tg: static T-graph settings; default: computed from the batch (one host sync).
         slots: lanes of the refilling scheduler (`_run_slots`); None picks a default for the
             backend (`default_slots`); 0 runs every scene in its own lane.
+        short_path: plan picks from the robot and target rows where that is exact
+            (`SHORT_PATH`; None: the backend's default). Same plans either way.
 
     Returns:
         A `BatchPlanResult`.
@@ -503,6 +526,5 @@ def plan_batch(
         tg = batch_tgraph_settings(scenes, settings)
     if slots is None:
         slots = default_slots(scenes.batch_size)
-    return _plan_batch_core(
-        scenes, settings, tg, vfh_half_width(settings.vfh_range_deg), int(slots)
-    )
+    n_half = vfh_half_width(settings.vfh_range_deg)
+    return _plan_batch_core(scenes, settings, tg, n_half, int(slots), short_path)

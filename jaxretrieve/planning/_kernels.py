@@ -15,9 +15,8 @@ import jax.numpy as jnp
 from ..geometry._cone import STEP_RAD, blocked_half_width, blocks, grown_radii
 from ..geometry._tgraph import (
     TGraphSettings,
-    accessible_one,
-    node_row_one,
     radius_stats,
+    robot_and_node_rows_one,
     tgraph_one,
     wall_disks,
 )
@@ -61,8 +60,7 @@ def short_path_one(shelf, robot, xy, radius, mask, target, tg: TGraphSettings):
     sums, ties: smallest slot); no path if the robot or the target has no neighbour.
     """
     m = xy.shape[0]
-    acc = accessible_one(shelf, robot, xy, radius, mask, tg)
-    t_row = node_row_one(shelf, robot, xy, radius, mask, tg, target)
+    acc, t_row = robot_and_node_rows_one(shelf, robot, xy, radius, mask, tg, target)
     seg = segment_lengths(jnp.concatenate([xy, robot[None, :]], axis=0))
     mid = acc & t_row
     # RelocPath's walk from the robot: argmin of seg[R, a] + cost[a], cost[a] = seg[a, t] + 0.
