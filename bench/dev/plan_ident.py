@@ -1,0 +1,48 @@
+"""Dump or compare plan_batch results (executed, initial, success, ...) for identity checks.
+
+python plan_ident.py dump DIR B N      (any code version)
+python plan_ident.py cmp DIR_A DIR_B
+"""
+
+import dataclasses
+import sys
+import time
+
+import jax
+import numpy as np
+
+import jaxretrieve as jr
+
+SHORT = None
+CFG = [
+    ("proposed", "I", "always"),
+    ("proposed", "II", "always"),
+    ("proposed", "III", "always"),
+    ("proposed", "I", "on_change"),
+]
+if sys.argv[1] == "dump":
+    d, B, n = sys.argv[2], int(sys.argv[3]), int(sys.argv[4])
+    slots = [int(x) for x in sys.argv[5].split(",")] if len(sys.argv) > 5 else [None]
+    sc = jr.sample_scenes(5, B, n)
+    for planner, case, rp in CFG:
+        for sl in slots:
+            s = jr.PlannerSettings(planner=planner, case=case, replan=rp)
+            t0 = time.perf_counter()
+            r = jax.block_until_ready(jr.plan_batch(sc, s, slots=sl))
+            dt = time.perf_counter() - t0
+            np.savez(
+                f"{d}/{planner}_{case}_{rp}_{sl}_{n}.npz",
+                **{k: np.asarray(v) for k, v in dataclasses.asdict(r).items()},
+            )
+            print(planner, case, rp, sl, n, f"{B / dt:.0f} scenes/s (incl. compile)", flush=True)
+else:
+    import glob
+    import os
+
+    bad = 0
+    for f in sorted(glob.glob(sys.argv[2] + "/*.npz")):
+        a, b = np.load(f), np.load(os.path.join(sys.argv[3], os.path.basename(f)))
+        same = all(np.array_equal(a[k], b[k]) for k in a.files)
+        bad += not same
+        print(os.path.basename(f), "identical" if same else "DIFFERENT", a["executed"].shape[0])
+    sys.exit(1 if bad else 0)
