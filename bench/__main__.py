@@ -12,6 +12,7 @@ def main() -> int:
         "generate": "bench.generate",
         "motion": "bench.motion",
         "optimal": "bench.optimal",
+        "compare": "bench.compare",
     }
     if len(sys.argv) < 2 or sys.argv[1] not in names:
         print(f"usage: python -m bench {{{','.join(names)}}} [options]  (-h for options)")

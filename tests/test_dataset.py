@@ -844,3 +844,32 @@ def test_local_ray_processes_exit_after_kill_9(tmp_path):
         for p in kids:  # only the processes this test started
             if _alive(p):
                 os.kill(p, signal.SIGKILL)
+
+
+# sha256 of the `ref` fixture's shards in format jaxretrieve.dataset/3 as written one batch at a
+# time (commit da172ee, before the pipelined writer): the pipeline (kernels of the next batch
+# during conversion, threaded Parquet encoding) must not change a byte. Parquet files name their
+# writer, so the pin holds for this pyarrow only.
+PINNED_PYARROW = "26.0.1"
+PINNED_SHARDS = dict(
+    zip(
+        (f"data/n12-shard{k:05d}.parquet" for k in range(3)),
+        (
+            "21464adc06302fb45b5c8923984fcfc75219bb6f985dfa902ce3fe07ec4e12c0",
+            "02aa039376e30dc06f40a0c5dd3a834411fdc19e97626ae0e5a7d9ff0e1dc0d8",
+            "a0558da51832a42af3506354799fd3153a1ce89e54f422ff8620ccad8020b9af",
+        ),
+        strict=True,
+    )
+)
+
+
+def test_shards_match_pinned_sha256(ref):
+    if pa.__version__ != PINNED_PYARROW:
+        pytest.skip(f"shard bytes pinned for pyarrow {PINNED_PYARROW}, have {pa.__version__}")
+    got = {
+        name: hashlib.sha256(data).hexdigest()
+        for name, data in files_of(ref).items()
+        if name.endswith(".parquet")
+    }
+    assert got == PINNED_SHARDS

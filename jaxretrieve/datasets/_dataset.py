@@ -134,8 +134,8 @@ from ._schema import schema as schema
 from ._schema import shard_name as shard_name
 from ._schema import unpack_tgraph as unpack_tgraph
 from ._shard import (
-    _compute_shard,
     _local_devices,
+    _run_pipelined,
     _write_shard,
 )
 
@@ -544,9 +544,7 @@ def _generate(
         elif backend == "ray":
             _run_ray(job, pending, workers, finish, bar)
         elif workers == 1 or len(pending) == 1:
-            for shard in pending:
-                data, times = _compute_shard(job, shard, on_batch=bar.advance)
-                finish(shard, data, times)
+            _run_pipelined(job, pending, finish, bar)
         else:
             _run_processes(job, pending, workers, finish, bar)
     finally:

@@ -22,6 +22,7 @@ from ._kernels import (
     corridor_one,
     graph_one,
     path_one,
+    short_path_one,
     vfh_blockers_one,
     vfh_half_width,
     vfh_order_one,
@@ -245,11 +246,27 @@ class _Machine:
         )
         return vfh_order_one(blockers, robot, xy, target)
 
-    def base_step(self, scene, st: _State) -> _State:
-        """One pick of BasePlanner (Alg. 3 lines 4-19) or of a baseline's removal list."""
+    def has_short_path(self) -> bool:
+        """Whether `short_plan` applies: the proposed planner on the `vfh` rule."""
+        return self.s.planner == "proposed" and self.tg.edge_rule == "vfh"
+
+    def short_plan(self, scene, st: _State):
+        """`short_path_one` of the model: (seq (M+1,), n, need_full); where `need_full` is set
+        the plan must come from `compute_plan` (the whole graph)."""
+        shelf, robot, camera, xy, radius, height, valid, target = scene
+        model = st.present & st.known
+        seq, n, exact = short_path_one(shelf, robot, xy, radius, model, target, self.tg)
+        return seq, n, ~exact
+
+    def base_step(self, scene, st: _State, plan=None) -> _State:
+        """One pick of BasePlanner (Alg. 3 lines 4-19) or of a baseline's removal list.
+
+        `plan`: optional (seq, n), the `compute_plan` of this state computed by the caller
+        (the refilling scheduler takes it from `short_plan` where that is exact).
+        """
         shelf, robot, camera, xy, radius, height, valid, target = scene
         m, s = xy.shape[0], self.s
-        seq, n = self.compute_plan(scene, st)
+        seq, n = self.compute_plan(scene, st) if plan is None else plan
         # A plan recomputed after a path-following pick is that pick's "replanned" event (the
         # first plan after the Case III search is not).
         last = jnp.maximum(st.n_exec - 1, 0)
@@ -272,7 +289,29 @@ def _where_lanes(mask, a, b):
     )
 
 
-def _run_slots(step, finished, scenes, states, slots: int, prepare=None, refill_cap=None):
+def _compacted(fn, use, args, chunk: int):
+    """`vmap(fn)(*args)` on the lanes where `use` (others: zeros), `chunk` lanes at a time:
+    the cost follows the number of such lanes, not the number of lanes."""
+    lanes_n = use.shape[0]
+    take = lambda tree, idx: jax.tree_util.tree_map(lambda a: a[idx], tree)  # noqa: E731
+    shapes = jax.eval_shape(jax.vmap(fn), *take(args, jnp.zeros((chunk,), jnp.int32)))
+    out0 = jax.tree_util.tree_map(lambda a: jnp.zeros((lanes_n,) + a.shape[1:], a.dtype), shapes)
+    count = jnp.sum(use).astype(jnp.int32)
+    (order,) = jnp.nonzero(use, size=lanes_n, fill_value=0)
+
+    def body(i, out):
+        pos = i * chunk + jnp.arange(chunk, dtype=jnp.int32)
+        lanes = order[jnp.minimum(pos, lanes_n - 1)]
+        res = jax.vmap(fn)(*take(args, lanes))
+        dest = jnp.where(pos < count, lanes, lanes_n)  # out of range: dropped
+        return jax.tree_util.tree_map(lambda o, r: o.at[dest].set(r, mode="drop"), out, res)
+
+    return jax.lax.fori_loop(0, (count + chunk - 1) // chunk, body, out0)
+
+
+def _run_slots(
+    step, finished, scenes, states, slots: int, prepare=None, refill_cap=None, planned=None
+):
     """Runs `step` until `finished` on every (scene, state) with a fixed pool of `slots` lanes.
 
     Only the runs not finished at the start are queued. Each iteration first loads queued runs
@@ -288,6 +327,10 @@ def _run_slots(step, finished, scenes, states, slots: int, prepare=None, refill_
         prepare: optional scene -> extra, computed once when a run is loaded into a lane (kept
             in the lane while the run lasts); at most `refill_cap` runs are loaded per
             iteration, so that only `refill_cap` lanes pay for it.
+        planned: optional (short, need, full) for a `step(scene, extra, state, plan)` that
+            takes its plan from outside: `short(scene, state) -> (seq, n, inexact)` for every
+            lane, `need(state)` whether the step uses a plan at all, and `full(scene, state) ->
+            (seq, n)` computed (`_compacted`) only on the lanes where both are set.
     """
     b = states.done.shape[0]
     take = lambda tree, idx: jax.tree_util.tree_map(lambda a: a[idx], tree)  # noqa: E731
@@ -337,7 +380,16 @@ def _run_slots(step, finished, scenes, states, slots: int, prepare=None, refill_
         nxt = nxt + n_new
         # Advance the busy lanes; write finished runs to their rows (others: dropped).
         busy = idx >= 0
-        stepped = jax.vmap(step)(lane_scene, lane_extra, lane_state)
+        if planned is None:
+            stepped = jax.vmap(step)(lane_scene, lane_extra, lane_state)
+        else:
+            short, need, full = planned
+            seq, n, use = jax.vmap(short)(lane_scene, lane_state)
+            use = busy & use & jax.vmap(need)(lane_state)
+            seq_f, n_f = _compacted(full, use, (lane_scene, lane_state), max(1, slots // 4))
+            seq = jnp.where(use[:, None], seq_f, seq)
+            n = jnp.where(use, n_f, n)
+            stepped = jax.vmap(step)(lane_scene, lane_extra, lane_state, (seq, n))
         lane_state = _where_lanes(busy, stepped, lane_state)
         done = busy & jax.vmap(finished)(lane_scene, lane_state)
         rows_out = jnp.where(done, idx, b)
@@ -350,7 +402,27 @@ def _run_slots(step, finished, scenes, states, slots: int, prepare=None, refill_
     return jax.lax.while_loop(cond, body, carry0)[5]
 
 
-def _run_batch(scenes, settings: PlannerSettings, tg: TGraphSettings, n_half: int, slots: int):
+SHORT_PATH: dict[str, bool] = {}
+"""Per JAX backend (default False): whether the refilling scheduler plans a pick from the robot
+and target rows alone where that is exact (`short_path_one`) and builds the whole graph only for
+the other lanes. Same plans either way (tests). On this project's 2-core CPU it gave no gain
+(the two rows cost about half a graph there, not the fifth their cone-test count suggests);
+not yet timed on a GPU."""
+
+
+def short_path_default() -> bool:
+    """`SHORT_PATH` for the default backend (read at trace time)."""
+    return SHORT_PATH.get(jax.default_backend(), False)
+
+
+def _run_batch(
+    scenes,
+    settings: PlannerSettings,
+    tg: TGraphSettings,
+    n_half: int,
+    slots: int,
+    short: bool | None = None,
+):
     """All runs of the batch: vmapped init, Case III search phase, then the base phase."""
     mach = _Machine(settings, tg, n_half)
     states = jax.vmap(mach.init)(scenes)
@@ -383,13 +455,21 @@ def _run_batch(scenes, settings: PlannerSettings, tg: TGraphSettings, n_half: in
             return jax.lax.while_loop(lambda x: ~x.done, lambda x: mach.base_step(sc, x), st)
 
         return jax.vmap(base_all)(scenes, states)
-    return _run_slots(
-        lambda sc, _, st: mach.base_step(sc, st), lambda sc, st: st.done, scenes, states, slots
-    )
+    planned = None
+    if mach.has_short_path() and (short_path_default() if short is None else short):
+        planned = (
+            mach.short_plan,
+            lambda st: st.stale & ~st.done,
+            lambda sc, st: mach.compute_plan(sc, st),
+        )
+        step = lambda sc, _, st, plan: mach.base_step(sc, st, plan)  # noqa: E731
+    else:
+        step = lambda sc, _, st: mach.base_step(sc, st)  # noqa: E731
+    return _run_slots(step, lambda sc, st: st.done, scenes, states, slots, planned=planned)
 
 
-@partial(jax.jit, static_argnames=("settings", "tg", "n_half", "slots"))
-def _plan_batch_core(scenes: SceneBatch, settings, tg, n_half, slots):
+@partial(jax.jit, static_argnames=("settings", "tg", "n_half", "slots", "short"))
+def _plan_batch_core(scenes: SceneBatch, settings, tg, n_half, slots, short=None):
     sc = (
         scenes.shelf_size,
         scenes.robot_xy,
@@ -400,7 +480,7 @@ def _plan_batch_core(scenes: SceneBatch, settings, tg, n_half, slots):
         scenes.valid,
         scenes.target,
     )
-    st = _run_batch(sc, settings, tg, n_half, slots)
+    st = _run_batch(sc, settings, tg, n_half, slots, short)
     return BatchPlanResult(
         executed=st.executed,
         n_executed=st.n_exec,
@@ -432,6 +512,7 @@ def plan_batch(
     settings: PlannerSettings = PlannerSettings(),
     tg: TGraphSettings | None = None,
     slots: int | None = None,
+    short_path: bool | None = None,
 ) -> BatchPlanResult:
     """Task-level plans (motion always feasible) of every scene, batched and jit-compiled.
 
@@ -443,6 +524,8 @@ def plan_batch(
         tg: static T-graph settings; default: computed from the batch (one host sync).
         slots: lanes of the refilling scheduler (`_run_slots`); None picks a default for the
             backend (`default_slots`); 0 runs every scene in its own lane.
+        short_path: plan picks from the robot and target rows where that is exact
+            (`SHORT_PATH`; None: the backend's default). Same plans either way.
 
     Returns:
         A `BatchPlanResult`.
@@ -457,9 +540,8 @@ def plan_batch(
         return _rollout_result(scenes, settings, tg, slots)
     if slots is None:
         slots = default_slots(scenes.batch_size)
-    return _plan_batch_core(
-        scenes, settings, tg, vfh_half_width(settings.vfh_range_deg), int(slots)
-    )
+    n_half = vfh_half_width(settings.vfh_range_deg)
+    return _plan_batch_core(scenes, settings, tg, n_half, int(slots), short_path)
 
 
 def _rollout_result(scenes: SceneBatch, settings: PlannerSettings, tg, slots) -> BatchPlanResult:

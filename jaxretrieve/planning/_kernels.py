@@ -13,13 +13,20 @@ import jax
 import jax.numpy as jnp
 
 from ..geometry._cone import STEP_RAD, blocked_half_width, blocks, grown_radii
-from ..geometry._tgraph import TGraphSettings, radius_stats, tgraph_one, wall_disks
-from ._relocpath import reloc_path_one
+from ..geometry._tgraph import (
+    TGraphSettings,
+    radius_stats,
+    robot_and_node_rows_one,
+    tgraph_one,
+    wall_disks,
+)
+from ._relocpath import reloc_path_one, segment_lengths
 
 __all__ = [
     "corridor_one",
     "graph_one",
     "path_one",
+    "short_path_one",
     "vfh_blockers_one",
     "vfh_half_width",
     "vfh_order_one",
@@ -39,6 +46,34 @@ def path_one(adj, robot, xy, target, cut):
     adj = adj.at[m, :].set(adj[m, :] & keep).at[:, m].set(adj[:, m] & keep)
     nodes = jnp.concatenate([xy, robot[None, :]], axis=0)
     return reloc_path_one(adj, nodes, target)
+
+
+def short_path_one(shelf, robot, xy, radius, mask, target, tg: TGraphSettings):
+    """RelocPath from the robot row and the target row alone (`vfh` rule, no cut edges):
+    (seq (M+1,) int32 padded with -1, n, exact).
+
+    `exact` says that (seq, n) equal `path_one(graph_one(...), ...)` (sequence, length; n = 0
+    when there is no path): the min-hop path has at most 2 edges, or there is none, which the
+    two rows decide with O(M K) cone tests instead of the graph's O(M^2 K). L = 1 iff the target
+    is accessible; L = 2 iff some accessible object is a neighbour of the target, and then the
+    path is the one RelocPath picks (smallest robot -> a -> target length with the same float32
+    sums, ties: smallest slot); no path if the robot or the target has no neighbour.
+    """
+    m = xy.shape[0]
+    acc, t_row = robot_and_node_rows_one(shelf, robot, xy, radius, mask, tg, target)
+    seg = segment_lengths(jnp.concatenate([xy, robot[None, :]], axis=0))
+    mid = acc & t_row
+    # RelocPath's walk from the robot: argmin of seg[R, a] + cost[a], cost[a] = seg[a, t] + 0.
+    via = jnp.where(mid, seg[m, :m] + (seg[:m, target] + 0.0), jnp.inf)
+    a = jnp.argmin(via).astype(jnp.int32)  # first minimum = smallest slot
+    direct = acc[target]
+    two = ~direct & jnp.any(mid)
+    none = ~direct & ~two & ~(jnp.any(acc) & jnp.any(t_row))
+    neg = jnp.full((m + 1,), -1, jnp.int32)
+    seq = jnp.where(two, neg.at[0].set(a).at[1].set(target), neg)
+    seq = jnp.where(direct, neg.at[0].set(target), seq)
+    n = jnp.where(direct, 1, jnp.where(two, 2, 0)).astype(jnp.int32)
+    return seq, n, direct | two | none
 
 
 def corridor_one(robot, xy, radius, mask, target, width):

@@ -1,0 +1,65 @@
+"""Dev benchmark: the two forms of the T-graph obstacle loop, side by side on one device.
+
+    python -m bench.vfh_variants [--batch 262144] [--n-objects 20] [--rules vfh swept]
+
+For each rule, times the "reduce" form (a (pairs, obstacles) array reduced over the obstacles,
+the default) and the "unrolled" form (one pair per element, obstacles unrolled), checks that
+they give the same bits and prints the number of fusions XLA emitted. Set
+`jaxretrieve.geometry._tgraph.KERNEL_LAYOUTS[backend]` to the faster one.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import time
+
+import jax
+import numpy as np
+
+import jaxretrieve as jr
+from jaxretrieve.geometry import _tgraph
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser()
+    p.add_argument("--batch", type=int, default=65536)
+    p.add_argument("--n-objects", type=int, default=20)
+    p.add_argument("--rules", nargs="+", default=["vfh", "swept"])
+    p.add_argument("--repeats", type=int, default=10)
+    args = p.parse_args(argv)
+    batch = jr.sample_scenes(0, args.batch, args.n_objects)
+    print(f"# {jax.devices()[0].device_kind} B={args.batch} N={args.n_objects}")
+    for rule in args.rules:
+        settings = dataclasses.replace(jr.TGraphSettings(rule).resolve(batch), chunk=0)
+        one_rule = _tgraph._tgraph_vfh_one if rule == "vfh" else _tgraph._tgraph_swept_one
+        ref = None
+        for layout in ("reduce", "unrolled"):
+
+            def one(sh, rb, xy, r, ok, layout=layout):
+                return one_rule(sh, rb, xy, r, ok, settings, layout=layout)
+
+            fn = jax.jit(
+                lambda b, one=one: jax.vmap(one)(b.shelf_size, b.robot_xy, b.xy, b.radius, b.valid)
+            )
+            compiled = fn.lower(batch).compile()
+            text = compiled.as_text()
+            n_fusions = text.count("fusion(") if text else -1
+            out = np.asarray(compiled(batch).block_until_ready())
+            ref = out if ref is None else ref
+            ts = []
+            for _ in range(args.repeats):
+                t0 = time.perf_counter()
+                compiled(batch).block_until_ready()
+                ts.append(time.perf_counter() - t0)
+            rate = args.batch / float(np.median(ts))
+            print(
+                f"{rule:>5} layout={layout:8} {rate:12.0f} graphs/s fusions={n_fusions} "
+                f"same={np.array_equal(out, ref)}",
+                flush=True,
+            )
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
