@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 import pytest
 
@@ -21,6 +23,23 @@ ALL_CONFIGS = [
     ("vfh", "I", "always"),
     ("vfh", "II", "always"),
 ]
+
+
+# One random batch serves the batched == per-scene tests, the step-event tests and the property
+# tests: one (batch, N) shape, so each (settings, slots) compiles `plan_batch` once, and each
+# per-scene reference run is computed once and shared by the tests that compare against it.
+SHARED_SEED, SHARED_B, SHARED_N = 100, 16, 16
+
+
+@functools.cache
+def _shared_batch() -> jr.SceneBatch:
+    return jr.sample_scenes(SHARED_SEED, SHARED_B, SHARED_N)
+
+
+@functools.cache
+def _per_scene(settings: PlannerSettings, i: int):
+    """`plan_scene` of scene i of the shared batch (motion always feasible)."""
+    return plan_scene(_shared_batch()[i], settings)
 
 
 def _one(xy, radius, height, target) -> jr.SceneBatch:
@@ -142,18 +161,28 @@ def test_random_failure_oracle_is_seeded_and_resilience_holds():
     assert ok_fail[ok_base].mean() >= 0.7
 
 
-@pytest.mark.parametrize("case", ["I", "II", "III"])
-def test_properties_on_random_scenes(case):
-    batch = jr.sample_scenes(21, 40, 16)
+def _check_properties(batch, case, per_scene):
     for mode in ("always", "on_change"):
         for i in range(batch.batch_size):
-            r = plan_scene(batch[i], PlannerSettings(case=case, replan=mode))
+            r = per_scene(PlannerSettings(case=case, replan=mode), i)
             assert len(set(r.executed)) == len(r.executed), "no object removed twice"
             assert r.success == (bool(r.executed) and r.executed[-1] == int(batch.target[i]))
             removed = [e.objects[0] for e in r.events if e.kind == "removed"]
             assert removed == r.executed
             if case == "I" and mode == "on_change" and r.success:
                 assert r.executed == r.initial_plan, "on_change follows the initial min-hop path"
+
+
+@pytest.mark.parametrize("case", ["I", "II", "III"])
+def test_properties_on_random_scenes(case):
+    _check_properties(_shared_batch(), case, _per_scene)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("case", ["I", "II", "III"])
+def test_properties_on_random_scenes_40(case):
+    batch = jr.sample_scenes(21, 40, 16)
+    _check_properties(batch, case, lambda s, i: plan_scene(batch[i], s))
 
 
 def test_removed_objects_were_accessible_when_removed():
@@ -178,21 +207,34 @@ def test_case_i_always_can_relocate_more_than_the_initial_path():
     assert longer[np.asarray(res.success)].any()
 
 
-@pytest.mark.parametrize("planner,case,replan", ALL_CONFIGS)
-@pytest.mark.parametrize("slots", [0, 8])
-def test_batched_equals_per_scene(planner, case, replan, slots):
-    """Both schedulers: every scene in its own lane (0), and 8 refilled lanes for 48 scenes
-    (the Case III search loads at most 8 // 4 runs per iteration)."""
-    batch = jr.sample_scenes(100, 48, 16)
-    s = PlannerSettings(planner=planner, case=case, replan=replan)
+def _check_batched_equals_per_scene(batch, s, slots, per_scene):
     res = plan_batch(batch, s, slots=slots)
     ex, init = res.executed_lists(), res.initial_lists()
     succ = np.asarray(res.success)
     for i in range(batch.batch_size):
-        r = plan_scene(batch[i], s)
+        r = per_scene(i)
         assert (r.executed, r.initial_plan, r.success) == (ex[i], init[i], bool(succ[i])), (
-            f"{planner}/{case}/{replan} scene {i}: per-scene {r.executed} vs batched {ex[i]}"
+            f"{s.planner}/{s.case}/{s.replan} scene {i}: per-scene {r.executed} vs batched {ex[i]}"
         )
+
+
+@pytest.mark.parametrize("planner,case,replan", ALL_CONFIGS)
+@pytest.mark.parametrize("slots", [0, 8])
+def test_batched_equals_per_scene(planner, case, replan, slots):
+    """Both schedulers: every scene in its own lane (0), and 8 refilled lanes for 16 scenes
+    (the Case III search loads at most 8 // 4 runs per iteration, so lanes are refilled)."""
+    s = PlannerSettings(planner=planner, case=case, replan=replan)
+    _check_batched_equals_per_scene(_shared_batch(), s, slots, lambda i: _per_scene(s, i))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("planner,case,replan", ALL_CONFIGS)
+@pytest.mark.parametrize("slots", [0, 8])
+def test_batched_equals_per_scene_48(planner, case, replan, slots):
+    """As above on 48 scenes (8 lanes refilled many times)."""
+    batch = jr.sample_scenes(100, 48, 16)
+    s = PlannerSettings(planner=planner, case=case, replan=replan)
+    _check_batched_equals_per_scene(batch, s, slots, lambda i: plan_scene(batch[i], s))
 
 
 @pytest.mark.slow
@@ -253,20 +295,17 @@ def _per_pick_events(result):
     return [tuple(p) for p in picks]
 
 
-@pytest.mark.parametrize(
-    "planner,case,replan",
-    [c for c in ALL_CONFIGS if c[1] != "I"] + [("proposed", "I", "always")],
-)
-def test_batched_step_events_equal_per_scene(planner, case, replan):
+EVENT_CONFIGS = [c for c in ALL_CONFIGS if c[1] != "I"] + [("proposed", "I", "always")]
+
+
+def _check_step_events(batch, s, per_scene):
     from jaxretrieve.planning._batched import REPLANNED, SEARCHED
 
-    batch = jr.sample_scenes(101, 40, 16)
-    s = PlannerSettings(planner=planner, case=case, replan=replan)
     res = plan_batch(batch, s, slots=8)
     flags, at, n = (np.asarray(a) for a in (res.step_flags, res.revealed_at, res.n_executed))
     seen_events = 0
     for i in range(batch.batch_size):
-        want = _per_pick_events(plan_scene(batch[i], s))
+        want = _per_pick_events(per_scene(i))
         got = [
             (
                 bool(flags[i, k] & SEARCHED),
@@ -275,10 +314,24 @@ def test_batched_step_events_equal_per_scene(planner, case, replan):
             )
             for k in range(n[i])
         ]
-        assert got == want, (planner, case, replan, i)
+        assert got == want, (s.planner, s.case, s.replan, i)
         assert not (flags[i, n[i] :]).any() and (at[i] < n[i]).all()
         seen_events += sum(g[0] or g[2] or bool(g[1]) for g in got)
     assert seen_events > 0
+
+
+@pytest.mark.parametrize("planner,case,replan", EVENT_CONFIGS)
+def test_batched_step_events_equal_per_scene(planner, case, replan):
+    s = PlannerSettings(planner=planner, case=case, replan=replan)
+    _check_step_events(_shared_batch(), s, lambda i: _per_scene(s, i))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("planner,case,replan", EVENT_CONFIGS)
+def test_batched_step_events_equal_per_scene_40(planner, case, replan):
+    batch = jr.sample_scenes(101, 40, 16)
+    s = PlannerSettings(planner=planner, case=case, replan=replan)
+    _check_step_events(batch, s, lambda i: plan_scene(batch[i], s))
 
 
 def test_vfh_blockers_do_not_depend_on_the_static_width():

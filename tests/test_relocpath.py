@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import itertools
 import math
 
@@ -271,15 +272,18 @@ def test_oracle_matches_brute_force():
 # batched JAX vs networkx on random graphs
 # --------------------------------------------------------------------------------------------
 
-B_RANDOM = 4096
+# Batch sizes of the random comparisons: a small one in the default tier, the large one (many
+# more graphs per density) in the slow tier.
+B_RANDOM = [512, pytest.param(4096, marks=pytest.mark.slow)]
 M_RANDOM = 20
 DENSITIES = np.array([0.03, 0.06, 0.1, 0.15, 0.25, 0.4, 0.7])
 
 
-@pytest.fixture(scope="module")
-def positions():
-    full = sample_scenes(11, B_RANDOM // 4, M_RANDOM)
-    padded = sample_scenes(12, B_RANDOM // 4, 12, max_objects=M_RANDOM)
+@functools.cache
+def positions(b: int) -> tuple[SceneBatch, SceneBatch]:
+    """b // 4 sampled scenes (tiled 4 times by the tests): N = 20, and N = 12 padded to 20."""
+    full = sample_scenes(11, b // 4, M_RANDOM)
+    padded = sample_scenes(12, b // 4, 12, max_objects=M_RANDOM)
     return full, padded
 
 
@@ -297,6 +301,7 @@ def tile_scenes(scenes: SceneBatch, reps: int) -> SceneBatch:
 
 
 def compare_with_nx(scenes: SceneBatch, adj: np.ndarray, *, exact_ties: bool = False):
+    m_random = scenes.max_objects
     res = relocpath(scenes, jnp.asarray(adj))
     arrs = scenes.to_numpy()
     node_xy = np.concatenate(
@@ -322,52 +327,55 @@ def compare_with_nx(scenes: SceneBatch, adj: np.ndarray, *, exact_ties: bool = F
             continue
         assert not exact_ties and info.gap < NEAR_TIE_M, (i, got, info)
         n_near += 1
-        path = [M_RANDOM, *got]
+        path = [m_random, *got]
         assert got[-1] == target and len(got) == info.hops
         assert all(adj_m[i, u, v] for u, v in zip(path[:-1], path[1:], strict=True))
         assert path_length(node_xy[i], path) <= info.length + NEAR_TIE_M
     return n_near, n_unreach
 
 
-def test_jax_matches_nx_random_full(positions):
-    full, _ = positions
+@pytest.mark.parametrize("b", B_RANDOM)
+def test_jax_matches_nx_random_full(b):
+    full, _ = positions(b)
     rng = np.random.default_rng(1)
     scenes = tile_scenes(full, 4)
-    adj = random_adjacency(rng, B_RANDOM, M_RANDOM + 1)
+    adj = random_adjacency(rng, b, M_RANDOM + 1)
     n_near, n_unreach = compare_with_nx(scenes, adj)
-    assert 0 < n_unreach < B_RANDOM // 2  # the densities give a mix of both outcomes
-    assert n_near < B_RANDOM // 100
+    assert 0 < n_unreach < b // 2  # the densities give a mix of both outcomes
+    assert n_near < b // 100
 
 
-def test_jax_matches_nx_random_padded(positions):
+@pytest.mark.parametrize("b", B_RANDOM)
+def test_jax_matches_nx_random_padded(b):
     # 12 valid slots of 20; random edges also touch the padded slots and must be ignored.
-    _, padded = positions
+    _, padded = positions(b)
     rng = np.random.default_rng(2)
     scenes = tile_scenes(padded, 4)
     assert int(np.asarray(scenes.valid).sum(axis=1).max()) == 12
-    adj = random_adjacency(rng, B_RANDOM, M_RANDOM + 1)
+    adj = random_adjacency(rng, b, M_RANDOM + 1)
     compare_with_nx(scenes, adj)
 
 
-def test_jax_matches_nx_random_directed_nonprefix(positions):
+@pytest.mark.parametrize("b", B_RANDOM)
+def test_jax_matches_nx_random_directed_nonprefix(b):
     # Directed edges and valid masks that are not a prefix.
-    full, _ = positions
+    full, _ = positions(b)
     rng = np.random.default_rng(3)
-    b = B_RANDOM // 4
-    valid = rng.random((b, M_RANDOM)) < 0.7
+    q = b // 4
+    valid = rng.random((q, M_RANDOM)) < 0.7
     target = np.array([rng.choice(np.flatnonzero(v)) if v.any() else 0 for v in valid])
-    valid[np.arange(b), target] = True
+    valid[np.arange(q), target] = True
     scenes = full.replace(valid=jnp.asarray(valid), target=jnp.asarray(target, jnp.int32))
     scenes = tile_scenes(scenes, 4)
-    adj = random_adjacency(rng, B_RANDOM, M_RANDOM + 1, symmetric=False)
+    adj = random_adjacency(rng, b, M_RANDOM + 1, symmetric=False)
     compare_with_nx(scenes, adj)
 
 
-def test_jax_matches_nx_exact_ties_collinear():
+@pytest.mark.parametrize("b", B_RANDOM)
+def test_jax_matches_nx_exact_ties_collinear(b):
     # Collinear integer positions: every length is an exact small integer in float32 and
     # float64, so ties are exact and JAX must reproduce the lexicographic choice everywhere.
     rng = np.random.default_rng(4)
-    b = B_RANDOM
     xy = np.zeros((b, M_RANDOM, 2), np.float32)
     xy[..., 0] = rng.integers(0, 8, size=(b, M_RANDOM))
     scenes = make_batch(

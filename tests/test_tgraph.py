@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import math
 
 import hypothesis.strategies as st
@@ -43,8 +44,8 @@ def _compare(batch: jr.SceneBatch, rule: str, robot_size=0.035, safety_margin=0.
 @pytest.mark.parametrize("rule", RULES)
 @pytest.mark.parametrize("n", [12, 16, 20])
 def test_kernel_matches_reference_random(rule, n):
-    batch = jr.sample_scenes(11, 200, n)
-    assert _compare(batch, rule) > 200 * n
+    batch = jr.sample_scenes(11, 64, n)  # B = 64: the sampler's compile shared with other tests
+    assert _compare(batch, rule) > 64 * n
 
 
 @pytest.mark.slow
@@ -58,7 +59,7 @@ def test_kernel_matches_reference_10k(rule, n):
 
 @pytest.mark.parametrize("rule", RULES)
 def test_kernel_matches_reference_paper_text_sizes(rule):
-    batch = jr.sample_scenes(5, 100, 20)
+    batch = jr.sample_scenes(5, 64, 20)
     _compare(batch, rule, robot_size=0.05, safety_margin=0.005)
 
 
@@ -171,8 +172,8 @@ def test_symmetric_no_self_loops(rule, n):
 @pytest.mark.parametrize("rule", RULES)
 def test_padding_invariance(rule):
     """The same scenes padded to more slots give the same graph on the valid block."""
-    base = jr.sample_scenes(4, 32, 12)
-    padded = jr.sample_scenes(4, 32, 12, max_objects=17)
+    base = jr.sample_scenes(4, 64, 12)
+    padded = jr.sample_scenes(4, 64, 12, max_objects=17)
     a = np.asarray(jr.tgraph(base, rule))
     b = np.asarray(jr.tgraph(padded, rule))
     idx = list(range(12)) + [17]
@@ -199,7 +200,7 @@ def test_non_prefix_padding(rule):
 
 @pytest.mark.parametrize("rule", RULES)
 def test_permutation_equivariance(rule):
-    batch = jr.sample_scenes(6, 40, 16)
+    batch = jr.sample_scenes(6, 64, 16)
     perm = np.random.default_rng(0).permutation(16)
     inv = np.argsort(perm)
     permuted = batch.replace(
@@ -219,11 +220,20 @@ def test_permutation_equivariance(rule):
     assert full.shape == (17,)
 
 
+@functools.cache
+def _pool16() -> jr.SceneBatch:
+    """64 sampled scenes of 16 objects (one sampler compile for the property test below)."""
+    return jr.sample_scenes(16, 64, 16)
+
+
 @settings(max_examples=25, deadline=None)
-@given(seed=st.integers(0, 2**31 - 1), n=st.integers(2, 16), drop=st.integers(0, 15))
-def test_swept_removing_an_object_never_removes_an_edge(seed, n, drop):
+@given(k=st.integers(0, 63), n=st.integers(2, 16), drop=st.integers(0, 15))
+def test_swept_removing_an_object_never_removes_an_edge(k, n, drop):
     """`swept` is monotone: fewer obstacles and a smaller (or equal) r_max only free paths."""
-    batch = jr.sample_scenes(seed % 2**32, 1, n, max_objects=16)  # one shape: one compile
+    # The first n objects of a sampled scene (a valid scene of n objects, padded to 16 slots):
+    # one batch shape, so one compile for every example.
+    batch = _pool16()[k]
+    batch = batch.replace(valid=batch.valid & (np.arange(16) < n), target=batch.target % n)
     drop = drop % n
     fewer = batch.replace(valid=batch.valid.at[0, drop].set(False))
     a = np.asarray(jr.tgraph(batch, "swept"))[0]
@@ -277,7 +287,7 @@ def test_bad_batch_raises():
 
 
 def test_kernel_runs_under_jit_with_resolved_settings():
-    batch = jr.sample_scenes(2, 16, 12)
+    batch = jr.sample_scenes(2, 64, 12)
     s = jr.TGraphSettings("vfh").resolve(batch)
     a = jax.jit(lambda b: jr.tgraph_kernel(b, s))(batch)
     assert np.array_equal(np.asarray(a), np.asarray(jr.tgraph(batch)))
@@ -286,11 +296,11 @@ def test_kernel_runs_under_jit_with_resolved_settings():
 def test_chunked_equals_unchunked():
     import dataclasses
 
-    batch = jr.sample_scenes(8, 300, 12)
+    batch = jr.sample_scenes(8, 64, 12)
     for rule in RULES:
         s = jr.TGraphSettings(rule).resolve(batch)
         whole = jr.tgraph_kernel(batch, dataclasses.replace(s, chunk=0))
-        parts = jr.tgraph_kernel(batch, dataclasses.replace(s, chunk=128))
+        parts = jr.tgraph_kernel(batch, dataclasses.replace(s, chunk=24))  # 24 + 24 + 16
         assert np.array_equal(np.asarray(whole), np.asarray(parts))
 
 
@@ -300,7 +310,7 @@ def test_accessible_one_equals_the_robot_row(rule):
     from jaxretrieve.geometry._tgraph import TGraphSettings, accessible_one
 
     for n, seed in ((12, 3), (20, 4)):
-        sc = jr.sample_scenes(seed, 400, n, max_objects=22)
+        sc = jr.sample_scenes(seed, 64, n, max_objects=22)
         tg = TGraphSettings(rule).resolve(sc)
         full = np.asarray(jr.tgraph(sc, rule))
         acc = jax.jit(jax.vmap(lambda *a, tg=tg: accessible_one(*a, tg)))(
