@@ -285,7 +285,10 @@ def test_generated_model_has_only_mjx_collision_pairs():
             )
 
 
+@pytest.mark.slow
 def test_import_jaxretrieve_does_not_import_motion_dependencies():
+    """(Slow tier: a fresh process; test_public_api's default-tier subprocess checks the same
+    modules after importing the package, `reference` and the CLI.)"""
     code = (
         "import sys, jaxretrieve; "
         "bad = [m for m in ('mujoco', 'mink', 'ompl') if m in sys.modules]; "

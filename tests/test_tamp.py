@@ -103,7 +103,9 @@ def test_base_planner_drops_the_robot_edge_of_an_unpickable_object_and_goes_anot
         assert oracle.trajectory_collision_free(tr, step_rad=0.01), f"object {tr.obj}"
 
 
+@pytest.mark.slow
 def test_experiment_rows_with_motion():
+    """(Slow tier: the default tier checks the same row fields on the table test's rows.)"""
     rows = run_tamp_experiment(
         n_objects=(8,), instances=2, seed=0, cases=("I",), planners=("proposed",), workers=1
     )
@@ -209,6 +211,11 @@ def test_tamp_table_has_the_paper_columns_and_case_iii_runs_with_motion():
         ("III", "proposed"),
     ]
     assert rows[2]["paper_mean_time_s"] == 21.25 and rows[2]["paper_time_per_action_s"] == 6.39
+    for row in rows:
+        assert row["instances"] == 1 and row["motion"] == "ompl"
+        for key in ("success_rate", "mean_relocated", "median_time_s", "time_per_action_s"):
+            assert key in row
+        assert 0.0 <= row["success_rate"] <= 1.0
     text = format_tamp_table(rows)
     for cell in ("total s", "s/action", "13.99 (8.22)", "5.29 (2.06)", "21.25 (13.97)"):
         assert cell in text, cell

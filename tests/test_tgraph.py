@@ -98,9 +98,10 @@ def _crowded_scene(rng: np.random.Generator, n: int, shelf=(0.9, 0.45, 0.45)) ->
 @pytest.mark.parametrize("rule", RULES)
 def test_kernel_matches_reference_adversarial(rule):
     rng = np.random.default_rng(3)
-    scenes = [_crowded_scene(rng, int(rng.integers(8, 21))) for _ in range(60)]
-    # Round to float32 first so that kernel and reference see the same numbers.
-    batch = jr.SceneBatch.from_scenes(scenes)
+    scenes = [_crowded_scene(rng, int(rng.integers(8, 21))) for _ in range(64)]
+    # Round to float32 first so that kernel and reference see the same numbers. 20 slots: the
+    # shape of the random N = 20 batch (one compile).
+    batch = jr.SceneBatch.from_scenes(scenes, max_objects=20)
     _compare(batch, rule)
 
 
@@ -173,28 +174,28 @@ def test_symmetric_no_self_loops(rule, n):
 def test_padding_invariance(rule):
     """The same scenes padded to more slots give the same graph on the valid block."""
     base = jr.sample_scenes(4, 64, 12)
-    padded = jr.sample_scenes(4, 64, 12, max_objects=17)
+    padded = jr.sample_scenes(4, 64, 12, max_objects=20)
     a = np.asarray(jr.tgraph(base, rule))
     b = np.asarray(jr.tgraph(padded, rule))
-    idx = list(range(12)) + [17]
+    idx = list(range(12)) + [20]
     assert np.array_equal(a, b[:, idx][:, :, idx])
-    assert not b[:, 12:17].any() and not b[:, :, 12:17].any()
+    assert not b[:, 12:20].any() and not b[:, :, 12:20].any()
 
 
 @pytest.mark.parametrize("rule", RULES)
 def test_non_prefix_padding(rule):
     """Valid slots need not be a prefix: a scene spread over slots 0, 2, 4 ... gives its graph."""
-    base = jr.sample_scenes(9, 8, 6)
+    base = jr.sample_scenes(9, 64, 5)
     spread = base.replace(
-        xy=jax.numpy.zeros((8, 12, 2)).at[:, ::2].set(base.xy),
-        radius=jax.numpy.zeros((8, 12)).at[:, ::2].set(base.radius),
-        height=jax.numpy.zeros((8, 12)).at[:, ::2].set(base.height),
-        valid=jax.numpy.zeros((8, 12), bool).at[:, ::2].set(True),
+        xy=jax.numpy.zeros((64, 10, 2)).at[:, ::2].set(base.xy),
+        radius=jax.numpy.zeros((64, 10)).at[:, ::2].set(base.radius),
+        height=jax.numpy.zeros((64, 10)).at[:, ::2].set(base.height),
+        valid=jax.numpy.zeros((64, 10), bool).at[:, ::2].set(True),
         target=base.target * 2,
     )
     a = np.asarray(jr.tgraph(base, rule))
     b = np.asarray(jr.tgraph(spread, rule))
-    idx = list(range(0, 12, 2)) + [12]
+    idx = list(range(0, 10, 2)) + [10]
     assert np.array_equal(a, b[:, idx][:, :, idx])
 
 
@@ -273,13 +274,13 @@ def test_swept_translation_invariance(seed, dx):
     "bad", [dict(edge_rule="cone"), dict(robot_size=-1.0), dict(safety_margin=float("nan"))]
 )
 def test_bad_settings_raise(bad):
-    batch = jr.sample_scenes(0, 2, 5)
+    batch = _one([[0.45, 0.2], [0.2, 0.2]], [0.028, 0.028])
     with pytest.raises(ValueError):
         jr.tgraph(batch, **bad)
 
 
 def test_bad_batch_raises():
-    batch = jr.sample_scenes(0, 2, 5)
+    batch = _one([[0.45, 0.2], [0.2, 0.2]], [0.028, 0.028])
     with pytest.raises(ValueError, match="xy"):
         jr.tgraph(batch.replace(xy=batch.xy[:, :, :1]))
     with pytest.raises(ValueError, match="SceneBatch"):
@@ -299,7 +300,8 @@ def test_chunked_equals_unchunked():
     batch = jr.sample_scenes(8, 64, 12)
     for rule in RULES:
         s = jr.TGraphSettings(rule).resolve(batch)
-        whole = jr.tgraph_kernel(batch, dataclasses.replace(s, chunk=0))
+        assert s.chunk >= batch.batch_size  # the default: the whole batch in one vmap
+        whole = jr.tgraph_kernel(batch, s)
         parts = jr.tgraph_kernel(batch, dataclasses.replace(s, chunk=24))  # 24 + 24 + 16
         assert np.array_equal(np.asarray(whole), np.asarray(parts))
 
@@ -309,8 +311,8 @@ def test_accessible_one_equals_the_robot_row(rule):
     """The search phase's robot-row kernel equals row M of the full T-graph, padding included."""
     from jaxretrieve.geometry._tgraph import TGraphSettings, accessible_one
 
-    for n, seed in ((12, 3), (20, 4)):
-        sc = jr.sample_scenes(seed, 64, n, max_objects=22)
+    for n, seed in ((12, 3), (20, 4)):  # 20 slots: padded, then full (one kernel shape)
+        sc = jr.sample_scenes(seed, 64, n, max_objects=20)
         tg = TGraphSettings(rule).resolve(sc)
         full = np.asarray(jr.tgraph(sc, rule))
         acc = jax.jit(jax.vmap(lambda *a, tg=tg: accessible_one(*a, tg)))(
