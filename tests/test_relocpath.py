@@ -281,9 +281,11 @@ DENSITIES = np.array([0.03, 0.06, 0.1, 0.15, 0.25, 0.4, 0.7])
 
 @functools.cache
 def positions(b: int) -> tuple[SceneBatch, SceneBatch]:
-    """b // 4 sampled scenes (tiled 4 times by the tests): N = 20, and N = 12 padded to 20."""
-    full = sample_scenes(11, b // 4, M_RANDOM)
-    padded = sample_scenes(12, b // 4, 12, max_objects=M_RANDOM)
+    """b // 8 sampled scenes (tiled 8 times by the tests): N = 20, and N = 12 padded to 20.
+
+    b = 512 gives 64 scenes: the sampler shapes of test_tgraph (one compile per session)."""
+    full = sample_scenes(11, b // 8, M_RANDOM)
+    padded = sample_scenes(12, b // 8, 12, max_objects=M_RANDOM)
     return full, padded
 
 
@@ -338,7 +340,7 @@ def compare_with_nx(scenes: SceneBatch, adj: np.ndarray, *, exact_ties: bool = F
 def test_jax_matches_nx_random_full(b):
     full, _ = positions(b)
     rng = np.random.default_rng(1)
-    scenes = tile_scenes(full, 4)
+    scenes = tile_scenes(full, 8)
     adj = random_adjacency(rng, b, M_RANDOM + 1)
     n_near, n_unreach = compare_with_nx(scenes, adj)
     assert 0 < n_unreach < b // 2  # the densities give a mix of both outcomes
@@ -350,7 +352,7 @@ def test_jax_matches_nx_random_padded(b):
     # 12 valid slots of 20; random edges also touch the padded slots and must be ignored.
     _, padded = positions(b)
     rng = np.random.default_rng(2)
-    scenes = tile_scenes(padded, 4)
+    scenes = tile_scenes(padded, 8)
     assert int(np.asarray(scenes.valid).sum(axis=1).max()) == 12
     adj = random_adjacency(rng, b, M_RANDOM + 1)
     compare_with_nx(scenes, adj)
@@ -361,12 +363,12 @@ def test_jax_matches_nx_random_directed_nonprefix(b):
     # Directed edges and valid masks that are not a prefix.
     full, _ = positions(b)
     rng = np.random.default_rng(3)
-    q = b // 4
+    q = b // 8
     valid = rng.random((q, M_RANDOM)) < 0.7
     target = np.array([rng.choice(np.flatnonzero(v)) if v.any() else 0 for v in valid])
     valid[np.arange(q), target] = True
     scenes = full.replace(valid=jnp.asarray(valid), target=jnp.asarray(target, jnp.int32))
-    scenes = tile_scenes(scenes, 4)
+    scenes = tile_scenes(scenes, 8)
     adj = random_adjacency(rng, b, M_RANDOM + 1, symmetric=False)
     compare_with_nx(scenes, adj)
 
