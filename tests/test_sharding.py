@@ -13,9 +13,9 @@ full = sys.argv[1] == "full"
 from jaxretrieve.planning._sharding import batch_mesh, plan_batch_sharded, tgraph_sharded
 assert jax.device_count() == 4, jax.devices()
 out = {}
-for b in ((64, 61) if full else (61,)):  # 61: not a multiple of 4 (padding path)
+for b in ((64, 61) if full else (13,)):  # 61, 13: not a multiple of 4 (padding path)
     scenes = jr.sample_scenes(3, b, 16)
-    for rule in jr.EDGE_RULES:
+    for rule in (jr.EDGE_RULES if full else ("vfh",)):  # vfh: the static wall-disk counts
         one = np.asarray(jr.tgraph(scenes, rule))
         four = tgraph_sharded(scenes, rule)
         assert len(four.sharding.device_set) == 4 or b % 4, four.sharding
