@@ -20,7 +20,8 @@ def test_missing_motion_extra_is_one_line():
     code = (
         "import sys; sys.modules['mujoco'] = None\n"
         "import jaxretrieve as jr\n"
-        "jr.tgraph(jr.sample_scenes(0, 4, 12)).block_until_ready()\n"
+        "s = jr.Scene.create([[0.45, 0.2], [0.2, 0.3]], [0.03, 0.03], [0.065, 0.065], 0)\n"
+        "jr.tgraph(jr.SceneBatch.from_scenes([s])).block_until_ready()\n"
         "try:\n"
         "    import jaxretrieve.motion\n"
         "except ImportError as exc:\n"
@@ -158,7 +159,10 @@ def test_generate_takes_a_spec(tmp_path):
     unknown keywords are refused before the folder is touched."""
     import dataclasses
 
-    spec = jr.dataset.GenerateSpec(n_objects=(12,), count=8, cases=("I",), shard_size=8)
+    # 100 scenes in batches and shards of 100: the kernel shapes of test_dataset (one compile).
+    spec = jr.dataset.GenerateSpec(
+        n_objects=(12,), count=100, cases=("I",), shard_size=100, batch_size=100
+    )
     with pytest.raises(dataclasses.FrozenInstanceError):
         spec.count = 9
     with pytest.raises(ValueError, match="spec"):
@@ -170,9 +174,15 @@ def test_generate_takes_a_spec(tmp_path):
     assert not any(tmp_path.iterdir())
     one = jr.dataset.generate(tmp_path / "d", spec, progress=False)
     two = jr.generate_dataset(
-        tmp_path / "e", n_objects=(12,), count=8, cases=("I",), shard_size=8, progress=False
+        tmp_path / "e",
+        n_objects=(12,),
+        count=100,
+        cases=("I",),
+        shard_size=100,
+        batch_size=100,
+        progress=False,
     )
-    assert one.instances == two.instances == 8
+    assert one.instances == two.instances == 100
     a = (tmp_path / "d" / "data").iterdir()
     for f in a:
         assert f.read_bytes() == (tmp_path / "e" / "data" / f.name).read_bytes()
