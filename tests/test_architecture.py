@@ -159,10 +159,8 @@ def test_generate_takes_a_spec(tmp_path):
     unknown keywords are refused before the folder is touched."""
     import dataclasses
 
-    # 100 scenes in batches and shards of 100: the kernel shapes of test_dataset (one compile).
-    spec = jr.dataset.GenerateSpec(
-        n_objects=(12,), count=100, cases=("I",), shard_size=100, batch_size=100
-    )
+    # 100 scenes in shards of 100: kernel batches of 100, test_dataset's shapes (one compile).
+    spec = jr.dataset.GenerateSpec(n_objects=(12,), count=100, cases=("I",), shard_size=100)
     with pytest.raises(dataclasses.FrozenInstanceError):
         spec.count = 9
     with pytest.raises(ValueError, match="spec"):
@@ -179,7 +177,6 @@ def test_generate_takes_a_spec(tmp_path):
         count=100,
         cases=("I",),
         shard_size=100,
-        batch_size=100,
         progress=False,
     )
     assert one.instances == two.instances == 100
