@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import math
 
 import jax
@@ -271,11 +272,20 @@ def test_visibility_mirror_symmetry():
 # --------------------------------------------------------------------------------------------
 
 
+@functools.cache
+def _jitted_hits_and_counts(settings):
+    """The jitted batched one-scene kernels for resolved `settings` (built once per settings,
+    so that every call with the same batch shape reuses one compile)."""
+    hits = jax.jit(jax.vmap(lambda *a: P.occlusion_hits_one(*a, settings)))
+    counts = jax.jit(jax.vmap(lambda *a: P.occlusion_counts_one(*a, settings)))
+    return hits, counts
+
+
 def _hits_and_counts(batch, present, settings=SETTINGS):
-    settings = settings.resolve(batch)
+    hits_fn, counts_fn = _jitted_hits_and_counts(settings.resolve(batch))
     args = (batch.shelf_size, batch.camera_xyz, batch.xy, batch.radius, batch.height, present)
-    hits = jax.jit(jax.vmap(lambda *a: P.occlusion_hits_one(*a, settings)))(*args)
-    occ, rev, vol = jax.jit(jax.vmap(lambda *a: P.occlusion_counts_one(*a, settings)))(*args)
+    hits = hits_fn(*args)
+    occ, rev, vol = counts_fn(*args)
     return np.asarray(hits), np.asarray(occ), np.asarray(rev), np.asarray(vol)
 
 
