@@ -1,0 +1,468 @@
+"""Batched execution of schedules: the joint reference, the outcome accumulator, three engines.
+
+Every engine applies the same per-step inputs and reads the same per-step observations, both
+computed by the jitted kernels of this module:
+
+    reference(schedule, s)   -> ctrl (12,) = (q_ref(t), dq_ref(t)), eq_active (2N,)   t = s dt
+    accumulate(acc, obs, s)  -> acc    obs = object poses (N, 7) and the peak contact force
+
+- `engine="mjx"`: `jax.lax.fori_loop` over steps of `jax.vmap(mjx.step)` over scenes, one
+  `mjx.Data` per scene, the per-scene model fields vmapped; reference and accumulator inside the
+  loop, so the whole execution is one device call (no host round trip between segments).
+- `engine="rollout"`: MuJoCo's multithreaded `mujoco.rollout` (C), one `MjModel` copy per scene,
+  the reference as open-loop controls (control_spec = CTRL | EQ_ACTIVE), in chunks of steps
+  (the state of a chunk's last step starts the next one); the accumulator runs over the
+  recorded qpos and sensor data.
+- `engine="mujoco"`: plain `mujoco.mj_step`, one scene at a time (the reference engine).
+
+Outcome per scene (`Outcome` fields): see `execute`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import os
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+
+from ._model import SimModel
+from ._schedule import NEVER, Schedule
+
+__all__ = ["ENGINES", "Outcome", "default_engine", "execute", "execute_jax"]
+
+ENGINES = ("mjx", "rollout", "mujoco")
+
+
+def default_engine() -> str:
+    """ "mjx" on a GPU or TPU, "rollout" (multithreaded C MuJoCo) on a CPU-only JAX."""
+    return "rollout" if jax.default_backend() == "cpu" else "mjx"
+
+
+class _Sched(NamedTuple):
+    """Device copy of the per-scene parts of a `Schedule` that the kernels read (one scene)."""
+
+    knot_t: jax.Array  # (K,)
+    knot_q: jax.Array  # (K, 6)
+    grip_on: jax.Array  # (N,)
+    release: jax.Array  # (N,)
+    pick_start: jax.Array  # (P,)
+    n_steps: jax.Array  # ()
+    xyz0: jax.Array  # (N, 3)
+    drop_xyz: jax.Array  # (N, 3)
+    target: jax.Array  # ()
+
+
+class Acc(NamedTuple):
+    """Outcome accumulator of one scene.
+
+    Attributes:
+        peak_force: () largest contact normal force so far (N).
+        max_disp: (N,) largest displacement of each object while not (yet) picked (m).
+        disp_pick: (N,) pick during which the object was first displaced, -1 never.
+        topple_pick: (N,) pick during which it first toppled, -1 never.
+        grasp_err: (N,) distance of the object from its planned grasp just before the weld.
+        carry_err: (N,) distance from its planned drop just before the release.
+        out_y: (N,) the object's y just before the release (out of the shelf iff < 0).
+    """
+
+    peak_force: jax.Array
+    max_disp: jax.Array
+    disp_pick: jax.Array
+    topple_pick: jax.Array
+    grasp_err: jax.Array
+    carry_err: jax.Array
+    out_y: jax.Array
+
+
+def _sched_arrays(sch: Schedule) -> _Sched:
+    f32 = np.float32
+    return _Sched(
+        knot_t=jnp.asarray(np.where(np.isinf(sch.knot_t), 1e30, sch.knot_t), f32),
+        knot_q=jnp.asarray(sch.knot_q, f32),
+        grip_on=jnp.asarray(sch.grip_on),
+        release=jnp.asarray(sch.release),
+        pick_start=jnp.asarray(sch.pick_start),
+        n_steps=jnp.asarray(sch.n_steps),
+        xyz0=jnp.asarray(sch.xyz0, f32),
+        drop_xyz=jnp.asarray(np.nan_to_num(sch.drop_xyz, nan=0.0), f32),
+        target=jnp.asarray(sch.target),
+    )
+
+
+def reference(sc: _Sched, s: jax.Array, dt: float) -> tuple[jax.Array, jax.Array]:
+    """Actuator controls (12,) and equality activity (2N,) of one scene at step s."""
+    t = s.astype(jnp.float32) * dt
+    k = sc.knot_t.shape[0]
+    i = jnp.clip(jnp.searchsorted(sc.knot_t, t, side="right") - 1, 0, k - 2)
+    t0, t1 = sc.knot_t[i], sc.knot_t[i + 1]
+    q0, q1 = sc.knot_q[i], sc.knot_q[i + 1]
+    span = jnp.maximum(t1 - t0, 1e-9)
+    moving = (t1 < 1e29) & (t < t1)
+    a = jnp.clip((t - t0) / span, 0.0, 1.0)
+    q = jnp.where(moving, q0 + a * (q1 - q0), jnp.where(t1 < 1e29, q1, q0))
+    v = jnp.where(moving, (q1 - q0) / span, 0.0)
+    grip = (s >= sc.grip_on) & (s < sc.release)
+    park = s >= sc.release
+    return jnp.concatenate([q, v]), jnp.concatenate([grip, park])
+
+
+def init_acc(n: int) -> Acc:
+    return Acc(
+        peak_force=jnp.zeros((), jnp.float32),
+        max_disp=jnp.zeros(n, jnp.float32),
+        disp_pick=jnp.full(n, -1, jnp.int32),
+        topple_pick=jnp.full(n, -1, jnp.int32),
+        grasp_err=jnp.full(n, jnp.inf, jnp.float32),
+        carry_err=jnp.full(n, jnp.inf, jnp.float32),
+        out_y=jnp.full(n, jnp.inf, jnp.float32),
+    )
+
+
+def accumulate(
+    acc: Acc,
+    sc: _Sched,
+    obj_pose: jax.Array,
+    force: jax.Array,
+    s: jax.Array,
+    displaced_m: float,
+    cos_topple: float,
+) -> Acc:
+    """Updates one scene's accumulator with the observation after step s.
+
+    obj_pose: (N, 7) object positions and quaternions; force: () peak normal contact force.
+    Steps at or beyond the scene's length leave it unchanged.
+    """
+    live = s < sc.n_steps
+    pos, quat = obj_pose[:, :3], obj_pose[:, 3:]
+    disp = jnp.linalg.norm(pos - sc.xyz0, axis=-1)
+    up_z = 1.0 - 2.0 * (quat[:, 1] ** 2 + quat[:, 2] ** 2)
+    unpicked = live & (s < sc.grip_on)
+    pick = jnp.sum(sc.pick_start <= s) - 1
+    displaced = unpicked & (disp > displaced_m)
+    toppled = unpicked & (up_z < cos_topple)
+    before_grip = live & (s == sc.grip_on - 1)
+    before_release = live & (s == sc.release - 1)
+    return Acc(
+        peak_force=jnp.where(live, jnp.maximum(acc.peak_force, force), acc.peak_force),
+        max_disp=jnp.where(unpicked, jnp.maximum(acc.max_disp, disp), acc.max_disp),
+        disp_pick=jnp.where(displaced & (acc.disp_pick < 0), pick, acc.disp_pick),
+        topple_pick=jnp.where(toppled & (acc.topple_pick < 0), pick, acc.topple_pick),
+        grasp_err=jnp.where(
+            before_grip, jnp.linalg.norm(pos[:, :2] - sc.xyz0[:, :2], axis=-1), acc.grasp_err
+        ),
+        carry_err=jnp.where(
+            before_release, jnp.linalg.norm(pos - sc.drop_xyz, axis=-1), acc.carry_err
+        ),
+        out_y=jnp.where(before_release, pos[:, 1], acc.out_y),
+    )
+
+
+def _obs_index(sm: SimModel) -> np.ndarray:
+    """(N, 7) qpos indices of the objects' free joints."""
+    return sm.obj_qpos_adr[:, None] + np.arange(7)[None]
+
+
+# -- engine: MJX -----------------------------------------------------------------------------
+@functools.lru_cache(maxsize=8)
+def _mjx_model(sm: SimModel):
+    from mujoco import mjx
+
+    return mjx.put_model(sm.model)
+
+
+_FIELD_NAMES = ("geom_size", "geom_rbound", "body_mass", "body_inertia", "eq_data")
+
+
+def execute_jax(sm: SimModel, fields: dict, qpos0: jax.Array, sc: _Sched, n_steps: int) -> Acc:
+    """Jittable core of the MJX engine: B scenes for `n_steps` steps, one device call.
+
+    Args:
+        sm: the simulation model (static).
+        fields: per-scene model fields, name -> (B, ...) arrays (`SceneFields.FIELDS`).
+        qpos0: (B, nq) initial states.
+        sc: the batched `_Sched` (leading axis B).
+        n_steps: steps to run (a traced bound is fine: a while loop).
+
+    Returns:
+        The batched `Acc` (leading axis B).
+    """
+    from mujoco import mjx
+
+    s = sm.settings
+    mx = _mjx_model(sm)
+    mb = mx.tree_replace({k: fields[k] for k in _FIELD_NAMES})
+    axes = jax.tree_util.tree_map(lambda _: None, mx).tree_replace({k: 0 for k in _FIELD_NAMES})
+    b = qpos0.shape[0]
+    d0 = mjx.make_data(mx)
+    d = jax.vmap(lambda q: d0.replace(qpos=q))(qpos0)
+    idx = jnp.asarray(_obs_index(sm))
+    adr = sm.contact_sensor_adr
+    cos_t = float(np.cos(np.radians(s.topple_deg)))
+    step = jax.vmap(mjx.step, in_axes=(axes, 0))
+    ref = jax.vmap(functools.partial(reference, dt=s.timestep_s), in_axes=(0, None))
+    acc_fn = jax.vmap(
+        functools.partial(accumulate, displaced_m=s.displaced_m, cos_topple=cos_t),
+        in_axes=(0, 0, 0, 0, None),
+    )
+
+    def body(i, carry):
+        d, acc = carry
+        ctrl, eq = ref(sc, i)
+        d = step(mb, d.replace(ctrl=ctrl.astype(d.ctrl.dtype), eq_active=eq))
+        acc = acc_fn(acc, sc, d.qpos[:, idx], d.sensordata[:, adr], i)
+        return d, acc
+
+    acc0 = jax.vmap(lambda _: init_acc(sm.n_objects))(jnp.arange(b))
+    _, acc = jax.lax.fori_loop(0, n_steps, body, (d, acc0))
+    return acc
+
+
+@functools.lru_cache(maxsize=8)
+def _mjx_jit(sm: SimModel):
+    return jax.jit(functools.partial(execute_jax, sm))
+
+
+def _run_mjx(sm: SimModel, sch: Schedule) -> Acc:
+    fields = {k: jnp.asarray(getattr(sch.fields, k), jnp.float32) for k in _FIELD_NAMES}
+    fn = _mjx_jit(sm)
+    acc = fn(
+        fields,
+        jnp.asarray(sch.qpos0, jnp.float32),
+        _sched_arrays(sch),
+        jnp.asarray(int(sch.n_steps.max()), jnp.int32),
+    )
+    return jax.tree_util.tree_map(np.asarray, jax.block_until_ready(acc))
+
+
+# -- engines: MuJoCo (C) -----------------------------------------------------------------------
+def scene_model(sm: SimModel, sch: Schedule, k: int) -> mujoco.MjModel:
+    """A copy of the model with scene k's fields."""
+    import copy
+
+    m = copy.copy(sm.model)
+    for name, v in sch.fields.take(k).items():
+        getattr(m, name)[...] = v
+    return m
+
+
+@functools.lru_cache(maxsize=8)
+def _ref_steps_fn(dt: float, chunk: int):
+    ref = jax.vmap(functools.partial(reference, dt=dt), in_axes=(None, 0))
+    per_scene = jax.vmap(lambda sc, s0: ref(sc, s0 + jnp.arange(chunk)), in_axes=(0, None))
+    return jax.jit(per_scene)
+
+
+@functools.lru_cache(maxsize=8)
+def _acc_steps_fn(displaced_m: float, cos_t: float):
+    one = functools.partial(accumulate, displaced_m=displaced_m, cos_topple=cos_t)
+
+    def scene(acc, sc, poses, forces, s0):
+        def body(a, x):
+            pose, f, i = x
+            return one(a, sc, pose, f, i), None
+
+        steps = s0 + jnp.arange(poses.shape[0])
+        acc, _ = jax.lax.scan(body, acc, (poses, forces, steps))
+        return acc
+
+    return jax.jit(jax.vmap(scene, in_axes=(0, 0, 0, 0, None)))
+
+
+def _run_c(sm: SimModel, sch: Schedule, engine: str, threads: int | None, chunk: int) -> Acc:
+    from mujoco import rollout
+
+    s = sm.settings
+    b, n = sch.batch_size, sm.n_objects
+    models = [scene_model(sm, sch, k) for k in range(b)]
+    spec = mujoco.mjtState.mjSTATE_CTRL | mujoco.mjtState.mjSTATE_EQ_ACTIVE
+    full = mujoco.mjtState.mjSTATE_FULLPHYSICS
+    nstate = mujoco.mj_stateSize(sm.model, full)
+    qadr = mujoco.mj_stateSize(sm.model, mujoco.mjtState.mjSTATE_TIME)
+    data = mujoco.MjData(models[0])
+    state = np.zeros((b, nstate))
+    for k in range(b):
+        mujoco.mj_resetData(models[k], data)
+        data.qpos[:] = sch.qpos0[k]
+        mujoco.mj_getState(models[k], data, state[k], full)
+    sc = _sched_arrays(sch)
+    ref = _ref_steps_fn(s.timestep_s, chunk)
+    cos_t = float(np.cos(np.radians(s.topple_deg)))
+    acc_fn = _acc_steps_fn(s.displaced_m, cos_t)
+    acc = jax.vmap(lambda _: init_acc(n))(jnp.arange(b))
+    idx = qadr + _obs_index(sm)
+    total = int(sch.n_steps.max())
+    nthread = threads or os.cpu_count() or 1
+    datas = [mujoco.MjData(models[0]) for _ in range(nthread)]
+    for s0 in range(0, total, chunk):
+        ctrl, eq = ref(sc, jnp.asarray(s0, jnp.int32))
+        control = np.concatenate([np.asarray(ctrl, float), np.asarray(eq, float)], -1)
+        if engine == "rollout":
+            st, sens = rollout.rollout(
+                models, datas, state, control, control_spec=spec, persistent_pool=True
+            )
+        else:
+            st = np.zeros((b, chunk, nstate))
+            sens = np.zeros((b, chunk, models[0].nsensordata))
+            for k in range(b):
+                mujoco.mj_setState(models[k], data, state[k], full)
+                for j in range(chunk):
+                    mujoco.mj_setState(models[k], data, control[k, j], spec)
+                    mujoco.mj_step(models[k], data)
+                    mujoco.mj_getState(models[k], data, st[k, j], full)
+                    sens[k, j] = data.sensordata
+        state = st[:, -1].copy()
+        acc = acc_fn(
+            acc,
+            sc,
+            jnp.asarray(st[:, :, idx], jnp.float32),
+            jnp.asarray(sens[:, :, sm.contact_sensor_adr], jnp.float32),
+            jnp.asarray(s0, jnp.int32),
+        )
+    if engine == "rollout":
+        rollout.shutdown_persistent_pool()
+    return jax.tree_util.tree_map(np.asarray, acc)
+
+
+# -- outcome ------------------------------------------------------------------------------------
+@dataclasses.dataclass(frozen=True)
+class Outcome:
+    """Execution outcome of B scenes (numpy; leading axis B).
+
+    Attributes:
+        planned_success: (B,) the plan's success (input, kept apart).
+        executed_success: (B,) planned success, every pick grasped its object and carried it to
+            the drop zone, no object the plan had not picked (yet) displaced or toppled, and
+            the target released out of the shelf.
+        target_extracted: (B,) the target was grasped and released out of the shelf (y < 0).
+        failed_pick: (B,) index of the pick at which execution first failed, -1 none.
+        failure: (B,) "" or the first failure: "grasp missed", "grasp slipped",
+            "displaced neighbour", "toppled neighbour", "target not out".
+        displaced: per scene, a list of (object, pick) of objects displaced > `displaced_m` or
+            toppled while not picked, with the pick during which it first happened.
+        toppled: per scene, the toppled subset of `displaced` (object, pick).
+        max_displacement_m: (B, N) largest displacement of each object while not picked.
+        peak_contact_force_n: (B,) largest contact normal force during the execution.
+        execution_time_s: (B,) simulated time of the execution.
+        engine: the engine that ran it.
+    """
+
+    planned_success: np.ndarray
+    executed_success: np.ndarray
+    target_extracted: np.ndarray
+    failed_pick: np.ndarray
+    failure: list[str]
+    displaced: list[list[tuple[int, int]]]
+    toppled: list[list[tuple[int, int]]]
+    max_displacement_m: np.ndarray
+    peak_contact_force_n: np.ndarray
+    execution_time_s: np.ndarray
+    engine: str
+
+    def scene(self, k: int) -> dict:
+        """Scene k's outcome as a JSON-ready dict."""
+        return {
+            "planned_success": bool(self.planned_success[k]),
+            "executed_success": bool(self.executed_success[k]),
+            "target_extracted": bool(self.target_extracted[k]),
+            "failed_pick": int(self.failed_pick[k]),
+            "failure": self.failure[k],
+            "displaced": [{"object": o, "pick": p} for o, p in self.displaced[k]],
+            "toppled": [{"object": o, "pick": p} for o, p in self.toppled[k]],
+            "peak_contact_force_n": round(float(self.peak_contact_force_n[k]), 3),
+            "execution_time_s": round(float(self.execution_time_s[k]), 4),
+        }
+
+
+def _outcome(sm: SimModel, sch: Schedule, acc: Acc, engine: str) -> Outcome:
+    s = sm.settings
+    b = sch.batch_size
+    ok = np.zeros(b, bool)
+    extracted = np.zeros(b, bool)
+    failed_pick = np.full(b, -1, np.int32)
+    failure, displaced, toppled = [], [], []
+    for k in range(b):
+        events = []  # (pick, order, kind)
+        for p, obj in enumerate(sch.pick_obj[k]):
+            if obj < 0:
+                continue
+            if not acc.grasp_err[k, obj] <= s.grasp_tolerance_m:
+                events.append((p, 0, "grasp missed"))
+            elif not acc.carry_err[k, obj] <= s.carried_tolerance_m:
+                events.append((p, 2, "grasp slipped"))
+        picked_target = sch.target[k] in set(sch.pick_obj[k].tolist())
+        t = sch.target[k]
+        extracted[k] = bool(
+            picked_target
+            and acc.grasp_err[k, t] <= s.grasp_tolerance_m
+            and acc.carry_err[k, t] <= s.carried_tolerance_m
+            and acc.out_y[k, t] < 0.0
+        )
+        dl = [(int(o), int(p)) for o, p in enumerate(acc.disp_pick[k]) if p >= 0]
+        tl = [(int(o), int(p)) for o, p in enumerate(acc.topple_pick[k]) if p >= 0]
+        both = {}
+        for o, p in dl + tl:
+            both[o] = min(both.get(o, p), p)
+        displaced.append(sorted(both.items(), key=lambda x: (x[1], x[0])))
+        toppled.append(sorted(tl, key=lambda x: (x[1], x[0])))
+        for _o, p in tl:
+            events.append((p, 1, "toppled neighbour"))
+        for o, p in dl:
+            if o not in dict(tl):
+                events.append((p, 1, "displaced neighbour"))
+        if picked_target and not extracted[k] and not events:
+            events.append((len(sch.pick_obj[k]), 3, "target not out"))
+        events.sort()
+        if events:
+            failed_pick[k], failure_k = events[0][0], events[0][2]
+        else:
+            failure_k = ""
+        failure.append(failure_k)
+        ok[k] = bool(sch.planned_success[k] and extracted[k] and not events)
+    return Outcome(
+        planned_success=sch.planned_success.copy(),
+        executed_success=ok,
+        target_extracted=extracted,
+        failed_pick=failed_pick,
+        failure=failure,
+        displaced=displaced,
+        toppled=toppled,
+        max_displacement_m=np.asarray(acc.max_disp, float),
+        peak_contact_force_n=np.asarray(acc.peak_force, float),
+        execution_time_s=sch.n_steps.astype(float) * s.timestep_s,
+        engine=engine,
+    )
+
+
+def execute(
+    sm: SimModel,
+    sch: Schedule,
+    engine: str | None = None,
+    *,
+    threads: int | None = None,
+    chunk_steps: int = 500,
+) -> Outcome:
+    """Executes B scheduled scenes; numpy in (a `Schedule`), numpy out (an `Outcome`).
+
+    Args:
+        sm: the simulation model (`build_sim_model(N)`).
+        sch: the scenes' schedules (`make_schedule`).
+        engine: "mjx", "rollout" or "mujoco"; None: `default_engine()`.
+        threads: worker threads of the rollout engine (default: all cores).
+        chunk_steps: steps per rollout call of the C engines (memory: B x chunk x state).
+    """
+    engine = default_engine() if engine is None else engine
+    if engine not in ENGINES:
+        raise ValueError(f"engine: expected one of {ENGINES}, got {engine!r}")
+    if engine == "mjx":
+        acc = _run_mjx(sm, sch)
+    else:
+        acc = _run_c(sm, sch, engine, threads, int(chunk_steps))
+    return _outcome(sm, sch, acc, engine)
+
+
+__all__ += ["NEVER", "reference", "accumulate", "scene_model"]
