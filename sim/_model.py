@@ -44,7 +44,14 @@ import numpy as np
 from jaxretrieve import Scene
 from jaxretrieve.motion import ArmSettings, arm_model_xml
 
-__all__ = ["SimModel", "SimSettings", "build_sim_model", "scene_fields", "initial_qpos"]
+__all__ = [
+    "SceneFields",
+    "SimModel",
+    "SimSettings",
+    "build_sim_model",
+    "initial_qpos",
+    "scene_fields",
+]
 
 
 @dataclasses.dataclass(frozen=True)
