@@ -3,7 +3,7 @@
 Every engine applies the same per-step inputs and reads the same per-step observations, both
 computed by the jitted kernels of this module:
 
-    reference(schedule, s)   -> ctrl (12,) = (q_ref(t), dq_ref(t)), eq_active (2N,)   t = s dt
+    reference(schedule, s)   -> ctrl (6,) = q_ref(t) + (kd/kp) dq_ref(t), eq_active (2N,), t = s dt
     accumulate(acc, obs, s)  -> acc    obs = object poses (N, 7) and the peak contact force
 
 - `engine="mjx"`: `jax.lax.fori_loop` over steps of `jax.vmap(mjx.step)` over scenes, one
@@ -11,9 +11,13 @@ computed by the jitted kernels of this module:
   loop, so the whole execution is one device call (no host round trip between segments).
 - `engine="rollout"`: MuJoCo's multithreaded `mujoco.rollout` (C), one `MjModel` copy per scene,
   the reference as open-loop controls (control_spec = CTRL | EQ_ACTIVE), in chunks of steps
-  (the state of a chunk's last step starts the next one); the accumulator runs over the
-  recorded qpos and sensor data.
-- `engine="mujoco"`: plain `mujoco.mj_step`, one scene at a time (the reference engine).
+  (the state of a chunk's last step starts the next one, with a zero solver warm start, as
+  every chunk of every scene: results do not depend on the batch or the thread); the
+  accumulator runs over the recorded qpos and sensor data. Their reference is computed per
+  scene in float64 (`reference_np`, the same function as `reference`), so a scene's result does
+  not depend on the batch it is in.
+- `engine="mujoco"`: plain `mujoco.mj_step`, one scene at a time, the same chunks (the
+  reference engine; it gives the rollout engine's numbers).
 
 Outcome per scene (`Outcome` fields): see `execute`.
 """
@@ -68,6 +72,8 @@ class Acc(NamedTuple):
         grasp_err: (N,) distance of the object from its planned grasp just before the weld.
         carry_err: (N,) distance from its planned drop just before the release.
         out_y: (N,) the object's y just before the release (out of the shelf iff < 0).
+        disp_step, topple_step: (N,) step of that first displacement / topple, NEVER if none.
+        unstable_step: () first step with a non-finite state (the physics diverged), NEVER.
     """
 
     peak_force: jax.Array
@@ -77,6 +83,9 @@ class Acc(NamedTuple):
     grasp_err: jax.Array
     carry_err: jax.Array
     out_y: jax.Array
+    disp_step: jax.Array
+    topple_step: jax.Array
+    unstable_step: jax.Array
 
 
 def _sched_arrays(sch: Schedule) -> _Sched:
@@ -94,8 +103,14 @@ def _sched_arrays(sch: Schedule) -> _Sched:
     )
 
 
-def reference(sc: _Sched, s: jax.Array, dt: float) -> tuple[jax.Array, jax.Array]:
-    """Actuator controls (12,) and equality activity (2N,) of one scene at step s."""
+def reference(
+    sc: _Sched, s: jax.Array, dt: float, lead_s: float = 0.0
+) -> tuple[jax.Array, jax.Array]:
+    """Actuator controls (6,) and equality activity (2N,) of one scene at step s.
+
+    ctrl = q_ref(t) + lead_s dq_ref(t) with lead_s = kd / kp: the PD actuators then track both
+    the reference angle and speed (`_model`). With lead_s = 0 it is q_ref(t) itself.
+    """
     t = s.astype(jnp.float32) * dt
     k = sc.knot_t.shape[0]
     i = jnp.clip(jnp.searchsorted(sc.knot_t, t, side="right") - 1, 0, k - 2)
@@ -108,7 +123,7 @@ def reference(sc: _Sched, s: jax.Array, dt: float) -> tuple[jax.Array, jax.Array
     v = jnp.where(moving, (q1 - q0) / span, 0.0)
     grip = (s >= sc.grip_on) & (s < sc.release)
     park = s >= sc.release
-    return jnp.concatenate([q, v]), jnp.concatenate([grip, park])
+    return q + lead_s * v, jnp.concatenate([grip, park])
 
 
 def init_acc(n: int) -> Acc:
@@ -120,6 +135,9 @@ def init_acc(n: int) -> Acc:
         grasp_err=jnp.full(n, jnp.inf, jnp.float32),
         carry_err=jnp.full(n, jnp.inf, jnp.float32),
         out_y=jnp.full(n, jnp.inf, jnp.float32),
+        disp_step=jnp.full(n, NEVER, jnp.int32),
+        topple_step=jnp.full(n, NEVER, jnp.int32),
+        unstable_step=jnp.asarray(NEVER, jnp.int32),
     )
 
 
@@ -145,6 +163,7 @@ def accumulate(
     pick = jnp.sum(sc.pick_start <= s) - 1
     displaced = unpicked & (disp > displaced_m)
     toppled = unpicked & (up_z < cos_topple)
+    bad = live & ~(jnp.all(jnp.isfinite(obj_pose)) & jnp.isfinite(force))
     before_grip = live & (s == sc.grip_on - 1)
     before_release = live & (s == sc.release - 1)
     return Acc(
@@ -159,6 +178,9 @@ def accumulate(
             before_release, jnp.linalg.norm(pos - sc.drop_xyz, axis=-1), acc.carry_err
         ),
         out_y=jnp.where(before_release, pos[:, 1], acc.out_y),
+        disp_step=jnp.where(displaced & (acc.disp_step == NEVER), s, acc.disp_step),
+        topple_step=jnp.where(toppled & (acc.topple_step == NEVER), s, acc.topple_step),
+        unstable_step=jnp.where(bad & (acc.unstable_step == NEVER), s, acc.unstable_step),
     )
 
 
@@ -204,7 +226,9 @@ def execute_jax(sm: SimModel, fields: dict, qpos0: jax.Array, sc: _Sched, n_step
     adr = sm.contact_sensor_adr
     cos_t = float(np.cos(np.radians(s.topple_deg)))
     step = jax.vmap(mjx.step, in_axes=(axes, 0))
-    ref = jax.vmap(functools.partial(reference, dt=s.timestep_s), in_axes=(0, None))
+    ref = jax.vmap(
+        functools.partial(reference, dt=s.timestep_s, lead_s=_lead(s)), in_axes=(0, None)
+    )
     acc_fn = jax.vmap(
         functools.partial(accumulate, displaced_m=s.displaced_m, cos_topple=cos_t),
         in_axes=(0, 0, 0, 0, None),
@@ -250,11 +274,31 @@ def scene_model(sm: SimModel, sch: Schedule, k: int) -> mujoco.MjModel:
     return m
 
 
-@functools.lru_cache(maxsize=8)
-def _ref_steps_fn(dt: float, chunk: int):
-    ref = jax.vmap(functools.partial(reference, dt=dt), in_axes=(None, 0))
-    per_scene = jax.vmap(lambda sc, s0: ref(sc, s0 + jnp.arange(chunk)), in_axes=(0, None))
-    return jax.jit(per_scene)
+def reference_np(sch: Schedule, k: int, steps: np.ndarray, dt: float, lead_s: float):
+    """`reference` of scene k at the given steps, in float64 numpy (the C engines' inputs).
+
+    Per scene and in float64, so that a scene's inputs do not depend on the batch it is in.
+    """
+    t = steps.astype(np.float64) * dt
+    kt, kq = sch.knot_t[k], sch.knot_q[k]
+    finite = np.isfinite(kt)
+    last = int(np.flatnonzero(finite)[-1])
+    i = np.clip(np.searchsorted(kt[: last + 1], t, side="right") - 1, 0, max(last - 1, 0))
+    j = np.minimum(i + 1, last)
+    t0, t1 = kt[i], kt[j]
+    span = np.maximum(t1 - t0, 1e-12)
+    moving = (j > i) & (t < t1)
+    a = np.clip((t - t0) / span, 0.0, 1.0)[:, None]
+    q = np.where(moving[:, None], kq[i] + a * (kq[j] - kq[i]), kq[j])
+    v = np.where(moving[:, None], (kq[j] - kq[i]) / span[:, None], 0.0)
+    s_ = steps[:, None]
+    grip = (s_ >= sch.grip_on[k][None]) & (s_ < sch.release[k][None])
+    park = s_ >= sch.release[k][None]
+    return q + lead_s * v, np.concatenate([grip, park], axis=1)
+
+
+def _lead(s) -> float:
+    return s.kd_nms_rad / s.kp_nm_rad
 
 
 @functools.lru_cache(maxsize=8)
@@ -290,7 +334,6 @@ def _run_c(sm: SimModel, sch: Schedule, engine: str, threads: int | None, chunk:
         data.qpos[:] = sch.qpos0[k]
         mujoco.mj_getState(models[k], data, state[k], full)
     sc = _sched_arrays(sch)
-    ref = _ref_steps_fn(s.timestep_s, chunk)
     cos_t = float(np.cos(np.radians(s.topple_deg)))
     acc_fn = _acc_steps_fn(s.displaced_m, cos_t)
     acc = jax.vmap(lambda _: init_acc(n))(jnp.arange(b))
@@ -299,17 +342,29 @@ def _run_c(sm: SimModel, sch: Schedule, engine: str, threads: int | None, chunk:
     nthread = threads or os.cpu_count() or 1
     datas = [mujoco.MjData(models[0]) for _ in range(nthread)]
     for s0 in range(0, total, chunk):
-        ctrl, eq = ref(sc, jnp.asarray(s0, jnp.int32))
-        control = np.concatenate([np.asarray(ctrl, float), np.asarray(eq, float)], -1)
+        steps = s0 + np.arange(chunk)
+        control = np.stack(
+            [
+                np.concatenate(reference_np(sch, k, steps, s.timestep_s, _lead(s)), axis=-1)
+                for k in range(b)
+            ]
+        ).astype(float)
         if engine == "rollout":
             st, sens = rollout.rollout(
-                models, datas, state, control, control_spec=spec, persistent_pool=True
+                models,
+                datas,
+                state,
+                control,
+                control_spec=spec,
+                initial_warmstart=np.zeros((b, sm.model.nv)),
+                persistent_pool=True,
             )
         else:
             st = np.zeros((b, chunk, nstate))
             sens = np.zeros((b, chunk, models[0].nsensordata))
             for k in range(b):
                 mujoco.mj_setState(models[k], data, state[k], full)
+                data.qacc_warmstart[:] = 0.0
                 for j in range(chunk):
                     mujoco.mj_setState(models[k], data, control[k, j], spec)
                     mujoco.mj_step(models[k], data)
@@ -341,7 +396,8 @@ class Outcome:
         target_extracted: (B,) the target was grasped and released out of the shelf (y < 0).
         failed_pick: (B,) index of the pick at which execution first failed, -1 none.
         failure: (B,) "" or the first failure: "grasp missed", "grasp slipped",
-            "displaced neighbour", "toppled neighbour", "target not out".
+            "displaced neighbour", "toppled neighbour", "unstable physics" (the state
+            became non-finite), "target not out"; the earliest in simulated time.
         displaced: per scene, a list of (object, pick) of objects displaced > `displaced_m` or
             toppled while not picked, with the pick during which it first happened.
         toppled: per scene, the toppled subset of `displaced` (object, pick).
@@ -386,16 +442,16 @@ def _outcome(sm: SimModel, sch: Schedule, acc: Acc, engine: str) -> Outcome:
     failed_pick = np.full(b, -1, np.int32)
     failure, displaced, toppled = [], [], []
     for k in range(b):
-        events = []  # (pick, order, kind)
+        events = []  # (step, pick, kind): the first one in time is the failure
         for p, obj in enumerate(sch.pick_obj[k]):
             if obj < 0:
                 continue
             if not acc.grasp_err[k, obj] <= s.grasp_tolerance_m:
-                events.append((p, 0, "grasp missed"))
+                events.append((int(sch.grip_on[k, obj]), p, "grasp missed"))
             elif not acc.carry_err[k, obj] <= s.carried_tolerance_m:
-                events.append((p, 2, "grasp slipped"))
-        picked_target = sch.target[k] in set(sch.pick_obj[k].tolist())
+                events.append((int(sch.release[k, obj]), p, "grasp slipped"))
         t = sch.target[k]
+        picked_target = t in set(sch.pick_obj[k].tolist())
         extracted[k] = bool(
             picked_target
             and acc.grasp_err[k, t] <= s.grasp_tolerance_m
@@ -404,21 +460,25 @@ def _outcome(sm: SimModel, sch: Schedule, acc: Acc, engine: str) -> Outcome:
         )
         dl = [(int(o), int(p)) for o, p in enumerate(acc.disp_pick[k]) if p >= 0]
         tl = [(int(o), int(p)) for o, p in enumerate(acc.topple_pick[k]) if p >= 0]
-        both = {}
+        both: dict[int, int] = {}
         for o, p in dl + tl:
             both[o] = min(both.get(o, p), p)
         displaced.append(sorted(both.items(), key=lambda x: (x[1], x[0])))
         toppled.append(sorted(tl, key=lambda x: (x[1], x[0])))
-        for _o, p in tl:
-            events.append((p, 1, "toppled neighbour"))
+        for o, p in tl:
+            events.append((int(acc.topple_step[k, o]), p, "toppled neighbour"))
         for o, p in dl:
-            if o not in dict(tl):
-                events.append((p, 1, "displaced neighbour"))
+            if int(acc.disp_step[k, o]) < int(acc.topple_step[k, o]):
+                events.append((int(acc.disp_step[k, o]), p, "displaced neighbour"))
+        if int(acc.unstable_step[k]) < NEVER:
+            step = int(acc.unstable_step[k])
+            pick = int(np.sum(sch.pick_start[k] <= step)) - 1
+            events.append((step, pick, "unstable physics"))
         if picked_target and not extracted[k] and not events:
-            events.append((len(sch.pick_obj[k]), 3, "target not out"))
+            events.append((int(sch.n_steps[k]), len(sch.pick_obj[k]), "target not out"))
         events.sort()
         if events:
-            failed_pick[k], failure_k = events[0][0], events[0][2]
+            failed_pick[k], failure_k = events[0][1], events[0][2]
         else:
             failure_k = ""
         failure.append(failure_k)
@@ -465,4 +525,4 @@ def execute(
     return _outcome(sm, sch, acc, engine)
 
 
-__all__ += ["NEVER", "reference", "accumulate", "scene_model"]
+__all__ += ["NEVER", "reference", "reference_np", "accumulate", "scene_model"]

@@ -7,17 +7,22 @@ free objects), edited with `mujoco.MjSpec`:
   removed: in simulation the grasped object itself moves with the hand (a weld, below).
 - Collision filters are set so that MJX sees only pairs it collides
   (`mujoco.mjx._src.collision_driver._COLLISION_FUNC` of mujoco-mjx 4.0.1 has no cylinder-box
-  function): hand and arm capsules <-> objects (capsule-cylinder), objects <-> objects
-  (cylinder-cylinder), objects <-> floor plane (plane-cylinder), and each object's wall proxy
-  `objwall{i}` <-> the shelf's side and back walls (capsule-box). The wall proxy is a capsule of
-  the object's radius on its axis (half-length h/2 - r, massless): against a vertical wall an
-  upright cylinder and that capsule touch at the same distance. The walls stay finite boxes, so
-  that the carry to the drop zone right of the shelf (x > W) does not meet an infinite plane.
+  function): hand and arm capsules <-> objects (capsule-cylinder), objects <-> floor plane
+  (plane-cylinder), and through each object's proxy `objwall{i}` objects <-> objects
+  (capsule-capsule) and objects <-> the shelf's side and back walls (capsule-box). The proxy is a
+  capsule of the object's radius on its axis (half-length h/2 - r, massless): against a vertical
+  wall or another upright object an upright cylinder and that capsule touch at the same distance
+  (the proxy's rounded ends make it up to about 1 mm narrower near the top and bottom faces;
+  between tilted objects it is an approximation). Cylinder-cylinder contacts are not used: with
+  objects squeezed side by side between the hand and a neighbour, MuJoCo's C cylinder-cylinder
+  contact (a single point near an edge) made the simulation diverge, and in MJX it is an
+  iterative SDF collision, the most expensive pair. The walls stay finite boxes, so that the
+  carry to the drop zone right of the shelf (x > W) does not meet an infinite plane.
   The arm does not collide with the shelf, the table or itself in simulation: the planner's paths
   are collision-free for those with the arm's own geometry, and the executor tracks them within
   millimetres; only contacts with the movable objects decide an execution's outcome.
-- Position control: per joint a position actuator (`kp_nm_rad`) and a velocity actuator
-  (`kd_nms_rad`, tracking the reference joint speed), rotor armature, gravity compensation of
+- Position control: per joint a PD actuator (`kp_nm_rad`, `kd_nms_rad`) tracking the reference
+  angle and speed, torque-limited (`torque_limit_nm`), rotor armature, gravity compensation of
   the arm's bodies (the arm follows its reference without a gravity droop).
 - Grasp: a weld `grip{i}` (hand -> object i, inactive at start); its relative pose is the planned
   grasp (the object at its initial pose, the arm at the plan's grasp configuration), set per
@@ -66,7 +71,12 @@ class SimSettings:
             segments named in `slow_segments` (inside the shelf; Kinova gives 0.2 m/s as the
             JACO2's largest hand speed).
         slow_segments: the segments (motion layer's names) that move near the objects.
-        kp_nm_rad, kd_nms_rad: position and velocity gains of the joint actuators.
+        kp_nm_rad, kd_nms_rad: position and velocity gains of the joint actuators (one PD
+            actuator per joint tracking the reference angle and speed).
+        torque_limit_nm: actuator torque limits (Kinova JACO2: about 30 Nm for joints 1-3,
+            7 Nm for the wrist); a jammed arm pushes no harder than its motors can.
+        contact_timeconst_s: contact stiffness (solref time constant) of every geom; 5 steps
+            keeps an object squeezed between the hand and a neighbour stable.
         armature: rotor inertia of each arm joint (kg m^2; a geared arm's reflected inertia).
         settle_s: time at the start, arm still, for the objects to settle on the floor.
         grasp_dwell_s: the arm holds still this long at the grasp before the weld switches on,
@@ -96,6 +106,8 @@ class SimSettings:
     slow_segments: tuple[str, ...] = ("enter", "grasp", "lift", "retreat")
     kp_nm_rad: float = 400.0
     kd_nms_rad: float = 40.0
+    torque_limit_nm: tuple[float, ...] = (30.0, 30.0, 30.0, 7.0, 7.0, 7.0)
+    contact_timeconst_s: float = 0.01
     armature: float = 0.1
     settle_s: float = 0.1
     grasp_dwell_s: float = 0.1
@@ -130,9 +142,9 @@ class SimSettings:
 
 # Collision bits of the simulation model (contype, conaffinity); see the module docstring.
 ROBOT_BITS = (1, 0)
-OBJECT_BITS = (2, 1 | 2 | 4)
+OBJECT_BITS = (2, 1 | 4)
 FLOOR_BITS = (4, 0)
-WALL_PROXY_BITS = (8, 0)
+WALL_PROXY_BITS = (8, 8)
 WALL_BITS = (0, 8)
 OFF_BITS = (0, 0)
 WALLS = ("wall_left", "wall_right", "wall_back")
@@ -212,10 +224,14 @@ def _sim_xml(n: int, settings: SimSettings, shelf_size, robot_xy, arm: ArmSettin
     xml = arm_model_xml(scene, arm, free_objects=True)
     kp, kd = settings.kp_nm_rad, settings.kd_nms_rad
     act = []
-    for j in range(1, 7):
-        act.append(f'<position name="p{j}" joint="j{j}" kp="{kp:.9g}" ctrllimited="false"/>')
-    for j in range(1, 7):
-        act.append(f'<velocity name="v{j}" joint="j{j}" kv="{kd:.9g}" ctrllimited="false"/>')
+    for j, tau in zip(range(1, 7), settings.torque_limit_nm, strict=True):
+        # force = kp (ctrl - q) - kd dq; ctrl = q_ref + (kd / kp) dq_ref tracks the reference
+        # speed too: force = kp (q_ref - q) + kd (dq_ref - dq) (see `_execute.reference`)
+        act.append(
+            f'<general name="a{j}" joint="j{j}" gainprm="{kp:.9g}" biastype="affine" '
+            f'biasprm="0 {-kp:.9g} {-kd:.9g}" ctrllimited="false" forcelimited="true" '
+            f'forcerange="{-tau:.9g} {tau:.9g}"/>'
+        )
     eq = []
     for i in range(n):
         eq.append(f'<weld name="grip{i}" body1="hand" body2="obj{i}" active="false"/>')
@@ -238,6 +254,8 @@ def _build_cached(n, settings, shelf_size, robot_xy, arm) -> SimModel:
     spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
     spec.option.iterations = settings.iterations
     spec.option.ls_iterations = settings.ls_iterations
+    # A diverged state stays non-finite (and is reported) instead of being reset to qpos0.
+    spec.option.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_AUTORESET)
     for g in list(spec.geoms):
         name = g.name or ""
         if name.startswith("carried"):
@@ -254,6 +272,7 @@ def _build_cached(n, settings, shelf_size, robot_xy, arm) -> SimModel:
         else:  # arm and hand capsules
             g.contype, g.conaffinity = ROBOT_BITS
         g.friction = [settings.friction, 0.005, 0.0001]
+        g.solref = [settings.contact_timeconst_s, 1.0]
     r0, h0 = settings.max_radius_m, settings.max_height_m
     for i in range(n):
         body = spec.body(f"obj{i}")

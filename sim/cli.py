@@ -202,9 +202,7 @@ def summarize(runs: list[dict]) -> list[dict]:
                 "sd_total_time_s": tot_sd,
                 "mean_execution_time_s": ex_m,
                 "mean_planning_time_s": pl_m,
-                "displaced_objects_per_instance": statistics.fmean(
-                    len(r["displaced"]) for r in rs
-                ),
+                "displaced_objects_per_instance": statistics.fmean(len(r["displaced"]) for r in rs),
                 "failures": failures,
                 "paper_mean_total_time_s": paper[0] if paper else None,
                 "paper_sd_total_time_s": paper[1] if paper else None,

@@ -1,0 +1,312 @@
+"""sim/: the simulation model's contacts, schedules, engines and outcomes (issue 10)."""
+
+from __future__ import annotations
+
+import json
+
+import mujoco
+import numpy as np
+import pytest
+
+import jaxretrieve as jr
+
+sim = pytest.importorskip("sim")
+pytest.importorskip("sim.cli")
+
+from sim._schedule import NEVER  # noqa: E402
+
+TARGET_XY = (0.45, 0.30)
+
+
+def _scene(*extra_xy):
+    """The target at TARGET_XY (object 0) and obstacles at `extra_xy`."""
+    xy = [TARGET_XY, *extra_xy]
+    return jr.Scene.create(xy, [0.028] * len(xy), [0.065] * len(xy), 0)
+
+
+@pytest.fixture(scope="module")
+def one_object_plan():
+    """A real plan (motion layer) of the one-object scene: (scene, trajectories, success)."""
+    from jaxretrieve.motion import plan_with_motion
+
+    scene = _scene()
+    result, trajectories = plan_with_motion(
+        jr.SceneBatch.from_scenes([scene]), jr.PlannerSettings(), seed=0
+    )
+    assert result.success and len(trajectories) == 1
+    return scene, trajectories
+
+
+# -- the model -------------------------------------------------------------------------------
+def _pair_names(model, data):
+    return {
+        tuple(
+            sorted((model.geom(data.contact.geom1[c]).name, model.geom(data.contact.geom2[c]).name))
+        )
+        for c in range(data.ncon)
+        if data.contact.dist[c] < 0
+    }
+
+
+def _contact_state(sm):
+    """qpos with: obj0 penetrating finger1, obj1 against obj2, obj3 pressed into the floor,
+    obj4/obj5/obj6 against the left, right and back walls (all 1-2 mm deep)."""
+    m = sm.model
+    d = mujoco.MjData(m)
+    mujoco.mj_kinematics(m, d)
+    finger = d.geom_xpos[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "finger1_c")].copy()
+    w, dd, _ = sm.shelf_size
+    r, h = 0.028, 0.065
+    centres = [
+        finger,
+        [0.30, 0.20, h / 2 + 0.01],
+        [0.30 + 2 * r - 0.002, 0.20, h / 2 + 0.01],
+        [0.60, 0.10, h / 2 - 0.002],
+        [r - 0.002, 0.30, h / 2 + 0.01],
+        [w - r + 0.002, 0.30, h / 2 + 0.01],
+        [0.75, dd - r + 0.002, h / 2 + 0.01],
+    ]
+    qpos = m.qpos0.copy()
+    for i, c in enumerate(centres):
+        a = sm.obj_qpos_adr[i]
+        qpos[a : a + 3], qpos[a + 3 : a + 7] = c, [1, 0, 0, 0]
+    return qpos, d
+
+
+def test_model_uses_only_pairs_mjx_collides():
+    from mujoco.mjx._src import collision_driver
+
+    sm = sim.build_sim_model(20)
+    m = sm.model
+    kinds = set()
+    for g1, g2, _ in collision_driver.geom_pairs(m):
+        t1, t2 = mujoco.mjtGeom(m.geom_type[g1]), mujoco.mjtGeom(m.geom_type[g2])
+        assert collision_driver.has_collision_fn(t1, t2), (m.geom(g1).name, m.geom(g2).name)
+        kinds.add((t1.name, t2.name))
+    assert ("mjGEOM_CYLINDER", "mjGEOM_CYLINDER") not in kinds  # objects meet via proxies
+    assert ("mjGEOM_CAPSULE", "mjGEOM_CAPSULE") in kinds
+    assert ("mjGEOM_PLANE", "mjGEOM_CYLINDER") in kinds
+    assert ("mjGEOM_CAPSULE", "mjGEOM_CYLINDER") in kinds  # hand / arm - object
+    assert ("mjGEOM_CAPSULE", "mjGEOM_BOX") in kinds  # wall proxies - walls
+    assert not any(m.geom(g).name.startswith("carried") for g in range(m.ngeom))
+
+
+def test_contacts_we_rely_on_occur_in_mujoco():
+    sm = sim.build_sim_model(7)
+    qpos, d = _contact_state(sm)
+    d.qpos[:] = qpos
+    mujoco.mj_forward(sm.model, d)
+    pairs = _pair_names(sm.model, d)
+    for pair in [
+        ("finger1_c", "obj0"),
+        ("objwall1", "objwall2"),
+        ("floor", "obj3"),
+        ("objwall4", "wall_left"),
+        ("objwall5", "wall_right"),
+        ("objwall6", "wall_back"),
+    ]:
+        assert tuple(sorted(pair)) in pairs, f"no {pair} contact; found {sorted(pairs)}"
+    # objects that stand free of everything touch nothing but the floor
+    assert not any("obj1" in p and p != ("floor", "obj1") for p in pairs)
+
+
+@pytest.mark.slow
+def test_contacts_we_rely_on_occur_in_mjx():
+    import jax
+    from mujoco import mjx
+
+    sm = sim.build_sim_model(7)
+    qpos, _ = _contact_state(sm)
+    mx = mjx.put_model(sm.model)
+    d = jax.jit(mjx.forward)(mx, mjx.make_data(mx).replace(qpos=qpos))
+    c = d._impl.contact
+    dist, g1, g2 = map(np.asarray, (c.dist, c.geom1, c.geom2))
+    names = {
+        tuple(sorted((sm.model.geom(a).name, sm.model.geom(b).name)))
+        for a, b, x in zip(g1, g2, dist, strict=True)
+        if x < 0
+    }
+    for pair in [
+        ("finger1_c", "obj0"),
+        ("objwall1", "objwall2"),
+        ("floor", "obj3"),
+        ("objwall4", "wall_left"),
+        ("objwall5", "wall_right"),
+        ("objwall6", "wall_back"),
+    ]:
+        assert tuple(sorted(pair)) in names, f"MJX: no {pair} contact"
+
+
+def test_scene_fields_set_sizes_and_masses():
+    sm = sim.build_sim_model(2)
+    f = sim.scene_fields(sm, [[0.025, 0.03]], [[0.06, 0.07]], sm.model.eq_data[None])
+    g = sm.obj_geom
+    np.testing.assert_allclose(f.geom_size[0, g, :2], [[0.025, 0.03], [0.03, 0.035]])
+    rho = sm.settings.object_density
+    np.testing.assert_allclose(
+        f.body_mass[0, sm.obj_body], rho * np.pi * np.array([0.025, 0.03]) ** 2 * [0.06, 0.07]
+    )
+
+
+# -- execution -------------------------------------------------------------------------------
+def test_one_object_plan_executes_and_extracts_the_target(one_object_plan):
+    scene, trajectories = one_object_plan
+    out = sim.execute_plans([scene], [trajectories], [True], engine="rollout")
+    k = out.scene(0)
+    assert k["planned_success"] and k["executed_success"] and k["target_extracted"], k
+    assert k["failure"] == "" and k["failed_pick"] == -1 and k["displaced"] == []
+    assert k["execution_time_s"] > 1.0 and np.isfinite(k["peak_contact_force_n"])
+
+
+def test_colliding_trajectory_displaces_the_named_object(one_object_plan):
+    """The target's plan from the empty shelf, executed with an obstacle on its approach line."""
+    _, trajectories = one_object_plan
+    blocked = _scene((TARGET_XY[0], 0.17), (0.10, 0.38))
+    out = sim.execute_plans([blocked], [trajectories], [True], engine="rollout")
+    k = out.scene(0)
+    assert not k["executed_success"] and k["planned_success"]
+    assert k["failed_pick"] == 0
+    assert k["failure"] in ("displaced neighbour", "toppled neighbour")
+    displaced = [d["object"] for d in k["displaced"]]
+    assert 1 in displaced and 2 not in displaced  # the obstacle, not the far object
+    assert out.max_displacement_m[0, 1] > 0.01 > out.max_displacement_m[0, 2]
+
+
+def test_batched_equals_one_at_a_time(one_object_plan):
+    _, trajectories = one_object_plan
+    scenes = [_scene((0.10, 0.38)), _scene((TARGET_XY[0], 0.17))]
+    together = sim.execute_plans(scenes, [trajectories] * 2, [True] * 2, engine="rollout")
+    for i, sc in enumerate(scenes):
+        alone = sim.execute_plans([sc], [trajectories], [True], engine="rollout")
+        assert alone.scene(0) == together.scene(i), i
+        np.testing.assert_array_equal(alone.max_displacement_m[0], together.max_displacement_m[i])
+    assert [together.scene(i)["executed_success"] for i in range(2)] == [True, False]
+
+
+def test_rollout_and_plain_mujoco_agree(one_object_plan):
+    _, trajectories = one_object_plan
+    scenes = [_scene((TARGET_XY[0], 0.17))]  # the pushed obstacle: the most sensitive case
+    a = sim.execute_plans(scenes, [trajectories], [True], engine="rollout")
+    b = sim.execute_plans(scenes, [trajectories], [True], engine="mujoco")
+    for i in range(1):  # the same C stepping, inputs and chunks: the same numbers
+        assert a.scene(i) == b.scene(i), i
+        np.testing.assert_array_equal(a.max_displacement_m[i], b.max_displacement_m[i])
+
+
+@pytest.mark.slow
+def test_mjx_and_mujoco_agree_on_a_replay(one_object_plan):
+    _, trajectories = one_object_plan
+    scenes = [_scene((0.10, 0.38)), _scene((TARGET_XY[0], 0.17))]
+    a = sim.execute_plans(scenes, [trajectories] * 2, [True] * 2, engine="mjx")
+    b = sim.execute_plans(scenes, [trajectories] * 2, [True] * 2, engine="mujoco")
+    for i in range(2):
+        ka, kb = a.scene(i), b.scene(i)
+        for key in ("executed_success", "target_extracted", "failed_pick", "failure"):
+            assert ka[key] == kb[key], (i, key, ka, kb)
+        assert [d["object"] for d in ka["displaced"]] == [d["object"] for d in kb["displaced"]]
+
+
+def test_reference_tracks_the_knots_and_switches_welds(one_object_plan):
+    import jax
+
+    scene, trajectories = one_object_plan
+    sm = sim.build_sim_model(1)
+    sch = sim.make_schedule(sm, [scene], [sim.picks_from_trajectories(trajectories)], [True])
+    sc = jax.tree_util.tree_map(lambda x: x[0], sim._execute._sched_arrays(sch))
+    dt = sm.settings.timestep_s
+    ref = jax.jit(jax.vmap(lambda i, lead: sim._execute.reference(sc, i, dt, lead), (0, None)))
+    t = sch.knot_t[0]
+    on_step = np.isfinite(t) & (np.abs(t / dt - np.round(t / dt)) < 1e-6)
+    ctrl, _ = ref(np.round(t[on_step] / dt).astype(np.int32), 0.0)
+    np.testing.assert_allclose(ctrl, sch.knot_q[0, on_step], atol=2e-5)
+    g, r = int(sch.grip_on[0, 0]), int(sch.release[0, 0])
+    assert 0 < g < r < NEVER
+    _, eq = ref(np.array([g - 1, g, r - 1, r], np.int32), 0.0)
+    eq = np.asarray(eq)[:, [sm.grip_eq[0], sm.park_eq[0]]].astype(int)
+    np.testing.assert_array_equal(eq, [[0, 0], [1, 0], [1, 0], [0, 1]])
+    # the C engines' float64 twin gives the same inputs
+    steps = np.arange(0, int(sch.n_steps[0]), 7)
+    q64, eq64 = sim._execute.reference_np(sch, 0, steps, dt, 0.1)
+    q32, eq32 = map(np.asarray, ref(steps.astype(np.int32), 0.1))
+    np.testing.assert_allclose(q32, q64, atol=1e-4, err_msg="reference vs reference_np")
+    np.testing.assert_array_equal(eq32, eq64)
+    # joint speeds stay within the limit
+    q, t = sch.knot_q[0], sch.knot_t[0]
+    fin = np.isfinite(t)
+    v = np.abs(np.diff(q[fin], axis=0)) / np.maximum(np.diff(t[fin]), 1e-12)[:, None]
+    assert v.max() <= sm.settings.max_joint_speed_rad_s * (1 + 1e-9)
+
+
+# -- bad input -------------------------------------------------------------------------------
+def test_bad_input_is_a_clear_value_error(one_object_plan):
+    scene, trajectories = one_object_plan
+    sm = sim.build_sim_model(1)
+    picks = sim.picks_from_trajectories(trajectories)
+    with pytest.raises(ValueError, match="n_objects"):
+        sim.build_sim_model(0)
+    with pytest.raises(ValueError, match="engine"):
+        sim.execute_plans([scene], [trajectories], engine="bullet")
+    with pytest.raises(ValueError, match="objects, the model has"):
+        sim.make_schedule(sim.build_sim_model(2), [scene], [picks])
+    bad = [sim.Pick(0, tuple((n, h, p * np.nan) for n, h, p in picks[0].segments))]
+    with pytest.raises(ValueError, match="NaN"):
+        sim.make_schedule(sm, [scene], [bad])
+    with pytest.raises(ValueError, match="out of range"):
+        sim.make_schedule(sm, [scene], [[sim.Pick(3, picks[0].segments)]])
+    shape = [sim.Pick(0, tuple((n, h, p[:, :5]) for n, h, p in picks[0].segments))]
+    with pytest.raises(ValueError, match=r"\(K, 6\)"):
+        sim.make_schedule(sm, [scene], [shape])
+    with pytest.raises(ValueError, match="2 trajectory lists"):
+        sim.execute_plans([scene], [trajectories, trajectories])
+    with pytest.raises(ValueError, match="timestep_s"):
+        sim.SimSettings(timestep_s=float("nan"))
+    big = jr.Scene.create([TARGET_XY], [0.04], [0.065], 0)
+    with pytest.raises(ValueError, match="larger than the model"):
+        sim.make_schedule(sm, [big], [picks])
+
+
+def test_cli_errors_are_one_line_exit_2(tmp_path, capsys):
+    from sim.cli import main
+
+    assert main(["simulate", "--instances", "0"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "instances" in err[0], err
+    assert main(["simulate", "--dataset", str(tmp_path / "none")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "not a dataset folder" in err[0], err
+    (tmp_path / "manifest.json").write_text("{broken")
+    assert main(["simulate", "--dataset", str(tmp_path)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "not valid JSON" in err[0], err
+
+
+def test_summary_rows_follow_the_runs():
+    runs = [
+        {
+            "planner": "proposed",
+            "case": "I",
+            "n_objects": 20,
+            "planned_success": ok,
+            "executed_success": ex,
+            "n_relocated": k,
+            "total_time_s": t,
+            "execution_time_s": t - 1,
+            "planning_time_s": 1.0,
+            "displaced": [{"object": 3, "pick": 0}] * nd,
+            "failure": "" if ex else "displaced neighbour",
+        }
+        for ok, ex, k, t, nd in [
+            (True, True, 2, 10.0, 0),
+            (True, False, 4, 20.0, 1),
+            (False, False, 1, 5.0, 2),
+        ]
+    ]
+    (row,) = sim.cli.summarize(runs)
+    assert row["planned_success_rate"] == pytest.approx(2 / 3)
+    assert row["executed_success_rate"] == pytest.approx(1 / 3)
+    assert row["executed_given_planned"] == pytest.approx(1 / 2)
+    assert row["mean_relocated"] == pytest.approx(3.0) and row["mean_total_time_s"] == 15.0
+    assert row["displaced_objects_per_instance"] == pytest.approx(1.0)
+    assert row["failures"] == {"displaced neighbour": 1}
+    assert row["paper_mean_total_time_s"] == 73.63
+    json.dumps(row)
