@@ -9,6 +9,7 @@ def main() -> int:
         "plan": "bench.plan",
         "scaling": "bench.scaling",
         "generate": "bench.generate",
+        "sim": "bench.sim",
     }
     if len(sys.argv) < 2 or sys.argv[1] not in names:
         print(f"usage: python -m bench {{{','.join(names)}}} [options]  (-h for options)")

@@ -9,50 +9,56 @@
 Layers: `build_sim_model` (one MuJoCo model per object count N: the motion layer's arm, the
 shelf, N free cylinders, a drop zone), `make_schedule` (time-parameterized joint references and
 grasp / release steps, padded over B scenes), `execute` (the engines; `execute_jax` is the
-jittable MJX core), `execute_plans` (numpy in, numpy out, batches of B). The `simulate` command
-is in `sim.cli`. Needs the `sim` extra (mujoco, mujoco-mjx); `jaxretrieve` never imports `sim`.
+jittable MJX core, `mjx_inputs` its arguments), `execute_plans` (numpy in, numpy out, batches of
+B). The `simulate` command is in `sim.cli`. Needs the `sim` extra (mujoco, mujoco-mjx);
+`jaxretrieve` never imports `sim`.
+
+Names are imported on first use, so `import sim` / `import sim.cli` stay light (the jaxretrieve
+CLI loads `sim.cli` through an entry point for every command).
 """
 
-try:
-    import mujoco as _mujoco  # noqa: F401
-    from mujoco import mjx as _mjx  # noqa: F401
-except ImportError as exc:  # pragma: no cover - depends on the installation
-    raise ImportError("sim needs MuJoCo and MJX: pip install 'jaxretrieve[sim]'") from exc
+import importlib
 
-from ._api import concat_outcomes as concat_outcomes
-from ._api import execute_plans as execute_plans
-from ._execute import ENGINES as ENGINES
-from ._execute import Outcome as Outcome
-from ._execute import default_engine as default_engine
-from ._execute import execute as execute
-from ._execute import execute_jax as execute_jax
-from ._model import SceneFields as SceneFields
-from ._model import SimModel as SimModel
-from ._model import SimSettings as SimSettings
-from ._model import build_sim_model as build_sim_model
-from ._model import initial_qpos as initial_qpos
-from ._model import scene_fields as scene_fields
-from ._schedule import Pick as Pick
-from ._schedule import Schedule as Schedule
-from ._schedule import make_schedule as make_schedule
-from ._schedule import picks_from_trajectories as picks_from_trajectories
+_NAMES = {
+    "concat_outcomes": "_api",
+    "execute_plans": "_api",
+    "ENGINES": "_execute",
+    "Outcome": "_execute",
+    "default_engine": "_execute",
+    "execute": "_execute",
+    "execute_jax": "_execute",
+    "mjx_inputs": "_execute",
+    "reference": "_execute",
+    "reference_np": "_execute",
+    "scene_model": "_execute",
+    "SceneFields": "_model",
+    "SimModel": "_model",
+    "SimSettings": "_model",
+    "build_sim_model": "_model",
+    "initial_qpos": "_model",
+    "scene_fields": "_model",
+    "Pick": "_schedule",
+    "Schedule": "_schedule",
+    "make_schedule": "_schedule",
+    "picks_from_trajectories": "_schedule",
+}
 
-__all__ = [
-    "ENGINES",
-    "Outcome",
-    "Pick",
-    "SceneFields",
-    "Schedule",
-    "SimModel",
-    "SimSettings",
-    "build_sim_model",
-    "concat_outcomes",
-    "default_engine",
-    "execute",
-    "execute_jax",
-    "execute_plans",
-    "initial_qpos",
-    "make_schedule",
-    "picks_from_trajectories",
-    "scene_fields",
-]
+__all__ = sorted(_NAMES)
+
+
+def __getattr__(name: str):
+    module = _NAMES.get(name)
+    if module is None:
+        raise AttributeError(f"module 'sim' has no attribute {name!r}")
+    try:
+        value = getattr(importlib.import_module(f"sim.{module}"), name)
+    except ImportError as exc:
+        if getattr(exc, "name", "") and exc.name.split(".")[0] == "mujoco":
+            raise ImportError("sim needs MuJoCo and MJX: pip install 'jaxretrieve[sim]'") from None
+        raise
+    globals()[name] = value
+    return value
+
+
+def __dir__():
+    return __all__

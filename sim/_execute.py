@@ -251,15 +251,16 @@ def _mjx_jit(sm: SimModel):
     return jax.jit(functools.partial(execute_jax, sm))
 
 
-def _run_mjx(sm: SimModel, sch: Schedule) -> Acc:
+def mjx_inputs(sch: Schedule) -> tuple[dict, jax.Array, _Sched]:
+    """Device arguments (fields, qpos0, schedule) of `execute_jax` for a `Schedule`."""
     fields = {k: jnp.asarray(getattr(sch.fields, k), jnp.float32) for k in _FIELD_NAMES}
+    return fields, jnp.asarray(sch.qpos0, jnp.float32), _sched_arrays(sch)
+
+
+def _run_mjx(sm: SimModel, sch: Schedule, max_steps: int | None = None) -> Acc:
     fn = _mjx_jit(sm)
-    acc = fn(
-        fields,
-        jnp.asarray(sch.qpos0, jnp.float32),
-        _sched_arrays(sch),
-        jnp.asarray(int(sch.n_steps.max()), jnp.int32),
-    )
+    total = int(sch.n_steps.max()) if max_steps is None else int(max_steps)
+    acc = fn(*mjx_inputs(sch), jnp.asarray(total, jnp.int32))
     return jax.tree_util.tree_map(np.asarray, jax.block_until_ready(acc))
 
 
@@ -317,7 +318,14 @@ def _acc_steps_fn(displaced_m: float, cos_t: float):
     return jax.jit(jax.vmap(scene, in_axes=(0, 0, 0, 0, None)))
 
 
-def _run_c(sm: SimModel, sch: Schedule, engine: str, threads: int | None, chunk: int) -> Acc:
+def _run_c(
+    sm: SimModel,
+    sch: Schedule,
+    engine: str,
+    threads: int | None,
+    chunk: int,
+    max_steps: int | None = None,
+) -> Acc:
     from mujoco import rollout
 
     s = sm.settings
@@ -338,7 +346,8 @@ def _run_c(sm: SimModel, sch: Schedule, engine: str, threads: int | None, chunk:
     acc_fn = _acc_steps_fn(s.displaced_m, cos_t)
     acc = jax.vmap(lambda _: init_acc(n))(jnp.arange(b))
     idx = qadr + _obs_index(sm)
-    total = int(sch.n_steps.max())
+    total = int(sch.n_steps.max()) if max_steps is None else int(max_steps)
+    chunk = max(1, min(chunk, total))
     nthread = threads or os.cpu_count() or 1
     datas = [mujoco.MjData(models[0]) for _ in range(nthread)]
     for s0 in range(0, total, chunk):
@@ -505,6 +514,7 @@ def execute(
     *,
     threads: int | None = None,
     chunk_steps: int = 500,
+    max_steps: int | None = None,
 ) -> Outcome:
     """Executes B scheduled scenes; numpy in (a `Schedule`), numpy out (an `Outcome`).
 
@@ -514,15 +524,16 @@ def execute(
         engine: "mjx", "rollout" or "mujoco"; None: `default_engine()`.
         threads: worker threads of the rollout engine (default: all cores).
         chunk_steps: steps per rollout call of the C engines (memory: B x chunk x state).
+        max_steps: stop after this many steps (benchmarks; the outcome is then partial).
     """
     engine = default_engine() if engine is None else engine
     if engine not in ENGINES:
         raise ValueError(f"engine: expected one of {ENGINES}, got {engine!r}")
     if engine == "mjx":
-        acc = _run_mjx(sm, sch)
+        acc = _run_mjx(sm, sch, max_steps)
     else:
-        acc = _run_c(sm, sch, engine, threads, int(chunk_steps))
+        acc = _run_c(sm, sch, engine, threads, int(chunk_steps), max_steps)
     return _outcome(sm, sch, acc, engine)
 
 
-__all__ += ["NEVER", "reference", "reference_np", "accumulate", "scene_model"]
+__all__ += ["NEVER", "accumulate", "mjx_inputs", "reference", "reference_np", "scene_model"]

@@ -13,6 +13,7 @@ import jaxretrieve as jr
 sim = pytest.importorskip("sim")
 pytest.importorskip("sim.cli")
 
+from sim import _execute, cli  # noqa: E402
 from sim._schedule import NEVER  # noqa: E402
 
 TARGET_XY = (0.45, 0.30)
@@ -212,9 +213,9 @@ def test_reference_tracks_the_knots_and_switches_welds(one_object_plan):
     scene, trajectories = one_object_plan
     sm = sim.build_sim_model(1)
     sch = sim.make_schedule(sm, [scene], [sim.picks_from_trajectories(trajectories)], [True])
-    sc = jax.tree_util.tree_map(lambda x: x[0], sim._execute._sched_arrays(sch))
+    sc = jax.tree_util.tree_map(lambda x: x[0], _execute._sched_arrays(sch))
     dt = sm.settings.timestep_s
-    ref = jax.jit(jax.vmap(lambda i, lead: sim._execute.reference(sc, i, dt, lead), (0, None)))
+    ref = jax.jit(jax.vmap(lambda i, lead: _execute.reference(sc, i, dt, lead), (0, None)))
     t = sch.knot_t[0]
     on_step = np.isfinite(t) & (np.abs(t / dt - np.round(t / dt)) < 1e-6)
     ctrl, _ = ref(np.round(t[on_step] / dt).astype(np.int32), 0.0)
@@ -226,7 +227,7 @@ def test_reference_tracks_the_knots_and_switches_welds(one_object_plan):
     np.testing.assert_array_equal(eq, [[0, 0], [1, 0], [1, 0], [0, 1]])
     # the C engines' float64 twin gives the same inputs
     steps = np.arange(0, int(sch.n_steps[0]), 7)
-    q64, eq64 = sim._execute.reference_np(sch, 0, steps, dt, 0.1)
+    q64, eq64 = _execute.reference_np(sch, 0, steps, dt, 0.1)
     q32, eq32 = map(np.asarray, ref(steps.astype(np.int32), 0.1))
     np.testing.assert_allclose(q32, q64, atol=1e-4, err_msg="reference vs reference_np")
     np.testing.assert_array_equal(eq32, eq64)
@@ -301,7 +302,7 @@ def test_summary_rows_follow_the_runs():
             (False, False, 1, 5.0, 2),
         ]
     ]
-    (row,) = sim.cli.summarize(runs)
+    (row,) = cli.summarize(runs)
     assert row["planned_success_rate"] == pytest.approx(2 / 3)
     assert row["executed_success_rate"] == pytest.approx(1 / 3)
     assert row["executed_given_planned"] == pytest.approx(1 / 2)
