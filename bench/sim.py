@@ -190,7 +190,8 @@ def main(argv=None) -> int:
                 wall = _plain_mujoco(sim, sm, sub, steps) * b / nb
                 row["timed_scenes"] = nb
             elif engine == "rollout":
-                sim.execute(sm, sch, "rollout", max_steps=min(steps, 20))  # compile the kernels
+                # warm-up with the same shapes (compiles the outcome accumulator)
+                sim.execute(sm, sch, "rollout", max_steps=None if args.full else steps)
                 t0 = time.perf_counter()
                 out = sim.execute(sm, sch, "rollout", max_steps=None if args.full else steps)
                 wall = time.perf_counter() - t0

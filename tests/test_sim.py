@@ -311,3 +311,44 @@ def test_summary_rows_follow_the_runs():
     assert row["failures"] == {"displaced neighbour": 1}
     assert row["paper_mean_total_time_s"] == 73.63
     json.dumps(row)
+
+
+@pytest.mark.slow
+def test_dataset_replay_writes_a_new_file_set(tmp_path):
+    import hashlib
+
+    import jaxretrieve.dataset as ds
+    from sim._dataset import SIM_DATASET_FORMAT, simulate_dataset
+
+    root = tmp_path / "ds"
+    ds.generate(
+        root,
+        n_objects=(4,),
+        count=2,
+        cases=("I",),
+        planners=("proposed",),
+        motion="ompl",
+        progress=False,
+    )
+
+    def digest():
+        return {
+            p.name: hashlib.sha256(p.read_bytes()).hexdigest()
+            for p in sorted((root / "data").iterdir())
+        }
+
+    before = digest()
+    out = simulate_dataset(root, engine="rollout")
+    assert digest() == before and ds.verify(root) == []  # the dataset is untouched
+    man = json.loads((root / "sim" / "manifest.json").read_text())
+    assert man["format"] == SIM_DATASET_FORMAT and man["runs"] == ["proposed_I"]
+    data = (root / "sim" / "execution.parquet").read_bytes()
+    assert man["files"][0]["sha256"] == hashlib.sha256(data).hexdigest()
+    import pyarrow.parquet as pq
+
+    t = pq.read_table(root / "sim" / "execution.parquet")
+    assert t.num_rows == 2 and t.column("index").to_pylist() == [0, 1]
+    planned = ds.load_table(root).column("proposed_I_success").to_pylist()
+    executed = t.column("proposed_I_executed_success").to_pylist()
+    assert all(p or not e for p, e in zip(planned, executed, strict=True))
+    assert "proposed_I" in out["text"]
