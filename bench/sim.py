@@ -4,7 +4,8 @@ For each batch size B and engine, B scenes of N objects (planned instances of th
 cycled over the batch) run `--steps` simulated steps:
 
 - `mjx`: `sim.execute_jax` (vmap of `mjx.step` over B scenes in one `fori_loop`), compiled once
-  per B apart from the timing (`.lower(...).compile()`), then timed under `block_until_ready`;
+  per B apart from the timing (a first call of one step; the step count is traced, so the timed
+  call reuses it), then timed under `block_until_ready`;
 - `rollout`: `sim.execute(engine="rollout")`: MuJoCo's multithreaded C `mujoco.rollout`, B
   scenes per call (all cores), our reference inputs and outcome accumulator included;
 - `mujoco`: plain `mujoco.mj_step`, one scene after the other, controls precomputed (the
@@ -201,12 +202,12 @@ def main(argv=None) -> int:
             elif engine == "mjx":
                 fields, qpos0, sc = sim.mjx_inputs(sch)
                 fn = jax.jit(lambda f, q, s, n: sim.execute_jax(sm, f, q, s, n))
+                # the step count is traced (a while loop): one compilation serves every length
                 t0 = time.perf_counter()
-                comp = fn.lower(fields, qpos0, sc, jax.numpy.int32(steps)).compile()
-                row["compile_s"] = round(time.perf_counter() - t0, 3)
-                jax.block_until_ready(comp(fields, qpos0, sc, jax.numpy.int32(min(steps, 5))))
+                jax.block_until_ready(fn(fields, qpos0, sc, jax.numpy.int32(1)))
+                row["compile_s"] = round(time.perf_counter() - t0, 3)  # compile + 1 step
                 t0 = time.perf_counter()
-                jax.block_until_ready(comp(fields, qpos0, sc, jax.numpy.int32(steps)))
+                jax.block_until_ready(fn(fields, qpos0, sc, jax.numpy.int32(steps)))
                 wall = time.perf_counter() - t0
             else:
                 raise SystemExit(f"unknown engine {engine!r}")
@@ -222,6 +223,6 @@ def main(argv=None) -> int:
             if plain_rate:
                 row["ratio_to_plain_mujoco"] = round(rate / plain_rate, 3)
             rows.append(row)
+            write_jsonl(args.out, [row])  # row by row: a long run keeps what it measured
             print(json.dumps({k: row[k] for k in row if k not in info}), flush=True)
-    write_jsonl(args.out, rows)
     return 0
