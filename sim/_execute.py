@@ -192,9 +192,12 @@ def _obs_index(sm: SimModel) -> np.ndarray:
 # -- engine: MJX -----------------------------------------------------------------------------
 @functools.lru_cache(maxsize=8)
 def _mjx_model(sm: SimModel):
+    """The device model (cached). Built with concrete arrays even when first asked for inside a
+    trace: a cached traced model would leak into the next compilation (another B)."""
     from mujoco import mjx
 
-    return mjx.put_model(sm.model)
+    with jax.ensure_compile_time_eval():
+        return mjx.put_model(sm.model)
 
 
 _FIELD_NAMES = ("geom_size", "geom_rbound", "body_mass", "body_inertia", "eq_data")
