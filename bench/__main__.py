@@ -13,6 +13,7 @@ def main() -> int:
         "motion": "bench.motion",
         "optimal": "bench.optimal",
         "compare": "bench.compare",
+        "sim": "bench.sim",
     }
     if len(sys.argv) < 2 or sys.argv[1] not in names:
         print(f"usage: python -m bench {{{','.join(names)}}} [options]  (-h for options)")

@@ -1,5 +1,64 @@
-"""MuJoCo MJX batched execution of jaxretrieve plans.
+"""sim: batched execution of jaxretrieve plans in MuJoCo (MJX, or MuJoCo's C rollout on a CPU).
 
-Not implemented yet: it builds on the motion layer (arm model, IK, RRTConnect), which is still to
-come. `jaxretrieve` never imports this package.
+    import sim
+    from jaxretrieve.motion import instance_seed, plan_with_motion
+    result, trajectories = plan_with_motion(scene, settings, seed=instance_seed(0, 20, k))
+    outcome = sim.execute_plans([scene.scene(0)], [trajectories], [result.success])
+    outcome.scene(0)   # executed success, displaced objects, peak contact force, time ...
+
+Layers: `build_sim_model` (one MuJoCo model per object count N: the motion layer's arm, the
+shelf, N free cylinders, a drop zone), `make_schedule` (time-parameterized joint references and
+grasp / release steps, padded over B scenes), `execute` (the engines; `execute_jax` is the
+jittable MJX core, `mjx_inputs` its arguments), `execute_plans` (numpy in, numpy out, batches of
+B). The `simulate` command is in `sim.cli`. Needs the `sim` extra (mujoco, mujoco-mjx);
+`jaxretrieve` never imports `sim`.
+
+Names are imported on first use, so `import sim` / `import sim.cli` stay light (the jaxretrieve
+CLI loads `sim.cli` through an entry point for every command).
 """
+
+import importlib
+
+_NAMES = {
+    "concat_outcomes": "_api",
+    "execute_plans": "_api",
+    "ENGINES": "_execute",
+    "Outcome": "_execute",
+    "default_engine": "_execute",
+    "execute": "_execute",
+    "execute_jax": "_execute",
+    "mjx_inputs": "_execute",
+    "reference": "_execute",
+    "reference_np": "_execute",
+    "scene_model": "_execute",
+    "SceneFields": "_model",
+    "SimModel": "_model",
+    "SimSettings": "_model",
+    "build_sim_model": "_model",
+    "initial_qpos": "_model",
+    "scene_fields": "_model",
+    "Pick": "_schedule",
+    "Schedule": "_schedule",
+    "make_schedule": "_schedule",
+    "picks_from_trajectories": "_schedule",
+}
+
+__all__ = sorted(_NAMES)
+
+
+def __getattr__(name: str):
+    module = _NAMES.get(name)
+    if module is None:
+        raise AttributeError(f"module 'sim' has no attribute {name!r}")
+    try:
+        value = getattr(importlib.import_module(f"sim.{module}"), name)
+    except ImportError as exc:
+        if getattr(exc, "name", "") and exc.name.split(".")[0] == "mujoco":
+            raise ImportError("sim needs MuJoCo and MJX: pip install 'jaxretrieve[sim]'") from None
+        raise
+    globals()[name] = value
+    return value
+
+
+def __dir__():
+    return __all__
