@@ -1,0 +1,222 @@
+"""The `render` command of the `jaxretrieve` CLI (pictures of a scene and its plan).
+
+    jaxretrieve render FILE [--index K] --out scene.png [--case II --planner proposed ...]
+    jaxretrieve render FILE [--index K] --video out.mp4 [--frame-png frame.png] [--out scene.png]
+
+FILE is a scene file of format jaxretrieve.scene/1 (.json or .jsonl, read with
+`jaxretrieve.read_scenes`). `--out` draws the top view (`sim.render.render_top_view`) with the
+plan of the chosen planner, case and edge rule. `--video` plans scene K with the motion layer
+(`plan_with_motion`, motion seed `instance_seed(S, N, K)`, as `jaxretrieve plan --motion ompl`
+does) and renders the execution offscreen (`sim.render.render_video`); with `--out` as well, the
+top view shows that same motion-level plan. User errors raise `ValueError` (the CLI prints one
+line and exits 2).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+__all__ = ["add_render_command", "main", "run_render"]
+
+
+def _positive_float(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not (v > 0 and v < float("inf")):
+        raise argparse.ArgumentTypeError(f"expected a finite number > 0, got {text!r}")
+    return v
+
+
+def _nonneg_float(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not (v >= 0 and v < float("inf")):
+        raise argparse.ArgumentTypeError(f"expected a finite number >= 0, got {text!r}")
+    return v
+
+
+def _nonneg_int(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text!r}") from None
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text!r}")
+    return v
+
+
+def _seed(text: str) -> int:
+    v = _nonneg_int(text)
+    if v >= 2**32:
+        raise argparse.ArgumentTypeError(f"seed must be in [0, 2**32), got {v}")
+    return v
+
+
+def add_render_command(subparsers) -> None:
+    """Adds the `render` subparser to the CLI's `subparsers`; `args.run(args)` runs it."""
+    r = subparsers.add_parser(
+        "render",
+        help="draw a scene's top view with its plan (PNG) or render its execution (MP4)",
+        description="Top view of scene K of FILE with the T-graph, RelocPath, pick order and "
+        "occlusion shadows (--out), and/or an offscreen MuJoCo video of the motion-level plan "
+        "(--video; needs MUJOCO_GL=egl or osmesa).",
+    )
+    r.add_argument("file", help="scene file (.json or .jsonl, format jaxretrieve.scene/1)")
+    r.add_argument("--index", type=_nonneg_int, default=0, help="scene K of the file (default 0)")
+    r.add_argument("--out", default=None, help="top-view PNG to write")
+    r.add_argument("--video", default=None, help="MP4 of the executed plan (motion layer)")
+    r.add_argument("--frame-png", default=None, help="with --video: one frame as PNG")
+    r.add_argument(
+        "--frame-index",
+        type=int,
+        default=None,
+        help="frame for --frame-png (default: when the last pick's object is lifted)",
+    )
+    r.add_argument("--case", default="I", choices=["I", "II", "III"])
+    r.add_argument("--planner", default="proposed", choices=["proposed", "distance", "vfh"])
+    r.add_argument("--replan", default="always", choices=["always", "on_change"])
+    r.add_argument("--volume-metric", default="voxel", choices=["voxel", "authors"])
+    r.add_argument("--edge-rule", default="vfh", choices=["vfh", "swept"])
+    r.add_argument("--robot-size", type=_nonneg_float, default=0.035)
+    r.add_argument("--safety-margin", type=_nonneg_float, default=0.002)
+    r.add_argument("--no-plan", action="store_true", help="--out: scene, T-graph, path only")
+    r.add_argument(
+        "--motion-seed",
+        type=_seed,
+        default=0,
+        help="--video: scene K (N objects) is planned with motion seed instance_seed(S, N, K), "
+        "as `jaxretrieve plan --motion ompl --motion-seed S` does",
+    )
+    r.add_argument("--width", type=_nonneg_int, default=640, help="--video frame width (px)")
+    r.add_argument("--height", type=_nonneg_int, default=480, help="--video frame height (px)")
+    r.add_argument("--fps", type=_nonneg_int, default=30)
+    r.add_argument(
+        "--joint-speed", type=_positive_float, default=1.5, help="--video replay speed (rad/s)"
+    )
+    r.add_argument("--camera", default="front", choices=["front", "top"], help="--video view")
+    r.set_defaults(run=run_render)
+
+
+def run_render(args) -> int:
+    """Runs `render` (see the module docstring); returns the exit status (0)."""
+    if args.out is None and args.video is None:
+        raise ValueError("render: give --out scene.png and/or --video out.mp4")
+    if args.frame_png is not None and args.video is None:
+        raise ValueError("render: --frame-png needs --video")
+    for name, path, suffix in (
+        ("--out", args.out, ".png"),
+        ("--video", args.video, ".mp4"),
+        ("--frame-png", args.frame_png, ".png"),
+    ):
+        if path is None:
+            continue
+        p = Path(path)
+        if p.suffix.lower() != suffix:
+            raise ValueError(f"{name}: expected a {suffix} path, got {p}")
+        if not (p.parent if str(p.parent) else Path(".")).is_dir():
+            raise ValueError(f"{name}: folder {p.parent} does not exist")
+
+    # Before anything imports mujoco: pick an offscreen GL backend (MuJoCo reads it once).
+    from . import render as R
+
+    R.default_offscreen_gl()
+    import jaxretrieve as jr
+
+    settings = jr.PlannerSettings(
+        planner=args.planner,
+        case=args.case,
+        replan=args.replan,
+        edge_rule=args.edge_rule,
+        robot_size=args.robot_size,
+        safety_margin=args.safety_margin,
+        volume_metric=args.volume_metric,
+    )
+    video = None
+    if args.video is not None:
+        video = R.VideoSettings(
+            width=args.width,
+            height=args.height,
+            fps=args.fps,
+            joint_speed_rad_s=args.joint_speed,
+            camera=args.camera,
+        )
+    scenes = jr.read_scenes(args.file)
+    k = args.index
+    if k >= len(scenes):
+        raise ValueError(
+            f"--index {k}: {args.file} holds {len(scenes)} scene(s) (indices 0..{len(scenes) - 1})"
+        )
+    scene = scenes[k]
+    plan = None
+    trajectories = None
+    if args.video is not None:
+        try:
+            from jaxretrieve.motion import instance_seed, plan_with_motion
+        except ImportError as exc:
+            raise ValueError(
+                f"--video needs the motion layer (mujoco, ompl, mink): {exc}; "
+                "pip install 'jaxretrieve[sim]'"
+            ) from None
+        seed = instance_seed(args.motion_seed, scene.n_objects, k)
+        plan, trajectories = plan_with_motion(scene, settings, seed=seed)
+        print(
+            f"scene {k}: motion-level plan ({args.planner}, case {args.case}, seed {seed}): "
+            f"picked {plan.executed}, {'success' if plan.success else 'FAILED: ' + plan.reason}",
+            file=sys.stderr,
+        )
+    elif args.out is not None and not args.no_plan:
+        plan = jr.plan_scene(scene, settings)
+    if args.out is not None:
+        view = R.render_top_view(
+            scene,
+            out_png=args.out,
+            plan=None if args.no_plan else plan,
+            settings=settings,
+            title=f"{Path(args.file).name} scene {k}",
+        )
+        print(f"wrote {view.path} ({view.size_px[0]} x {view.size_px[1]} px)", file=sys.stderr)
+    if args.video is not None:
+        res = R.render_video(
+            scene,
+            trajectories,
+            out_mp4=args.video,
+            frame_png=args.frame_png,
+            frame_index=args.frame_index,
+            settings=video,
+        )
+        extra = f", frame {res.frame_index} to {res.frame_png}" if res.frame_png else ""
+        print(
+            f"wrote {res.path} ({res.n_frames} frames at {video.fps} fps){extra}", file=sys.stderr
+        )
+    return 0
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str):  # one line, no usage dump (as the jaxretrieve CLI)
+        raise ValueError(message)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """`python -m sim.render_cli render ...`: the command alone, until the CLI wires it.
+
+    Errors the user can cause print one line on stderr and exit 2, as `jaxretrieve` does.
+    """
+    parser = _Parser(prog="python -m sim.render_cli")
+    add_render_command(parser.add_subparsers(dest="command", required=True, parser_class=_Parser))
+    try:
+        args = parser.parse_args(argv)
+        return int(args.run(args))
+    except (ValueError, OSError, RuntimeError) as exc:
+        msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        print(f"jaxretrieve: error: {msg}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())
