@@ -37,8 +37,8 @@ of `qpos` of a model (for instance the states an MJX executor recorded).
 
 Offscreen OpenGL: MuJoCo picks its GL backend from `MUJOCO_GL` when `mujoco` is first imported.
 If it is unset and no display is present, this module sets it to "egl" before that import. When
-no GL context can be made, the functions raise one `RuntimeError` line naming MUJOCO_GL and what
-to install (`gl_unavailable_message`).
+no GL context can be made, the functions raise `OffscreenGLError` (a `RuntimeError`) with one line
+naming MUJOCO_GL and what to install (`gl_unavailable_message`).
 """
 
 from __future__ import annotations
@@ -50,6 +50,7 @@ import os
 import sys
 import tempfile
 import textwrap
+import warnings
 from collections.abc import Iterator, Sequence
 from pathlib import Path
 from typing import Any
@@ -60,6 +61,7 @@ import jaxretrieve as jr
 
 __all__ = [
     "ROLE_COLOURS",
+    "OffscreenGLError",
     "TOP_VIEW_DPI",
     "TOP_VIEW_SIZE_IN",
     "TOP_VIEW_SIZE_PX",
@@ -67,6 +69,7 @@ __all__ = [
     "VideoSettings",
     "VideoResult",
     "atomic_write_bytes",
+    "check_offscreen_gl",
     "column_hidden_fraction",
     "default_offscreen_gl",
     "gl_unavailable_message",
@@ -144,13 +147,21 @@ def _check_out(path: Any, suffix: str, name: str) -> Path:
 # ------------------------------------------------------------------------------------------------
 
 
+_KERNELS: dict[str, Any] = {}
+
+
 def _perception_kernels():
-    """`column_shadows_one` and `grid_counts` of the perception layer (either package layout)."""
-    try:
-        from jaxretrieve.perception import column_shadows_one, grid_counts
-    except ImportError:
-        from jaxretrieve._perception import column_shadows_one, grid_counts
-    return column_shadows_one, grid_counts
+    """Jitted `column_shadows_one` and `grid_counts` of the perception layer (either layout)."""
+    if not _KERNELS:
+        import jax
+
+        try:
+            from jaxretrieve.perception import column_shadows_one, grid_counts
+        except ImportError:
+            from jaxretrieve._perception import column_shadows_one, grid_counts
+        _KERNELS["shadows"] = jax.jit(column_shadows_one, static_argnames=("settings",))
+        _KERNELS["grid_counts"] = grid_counts
+    return _KERNELS["shadows"], _KERNELS["grid_counts"]
 
 
 def _as_scene(scene: Any) -> jr.Scene:
@@ -555,6 +566,10 @@ def render_top_view(
 # ------------------------------------------------------------------------------------------------
 
 
+class OffscreenGLError(RuntimeError):
+    """No offscreen OpenGL context could be made (the message is one line naming MUJOCO_GL)."""
+
+
 def gl_unavailable_message(cause: BaseException | str) -> str:
     """The one line shown when MuJoCo cannot make an offscreen OpenGL context."""
     gl = os.environ.get("MUJOCO_GL", "")
@@ -587,10 +602,10 @@ def _import_mujoco():
         import mujoco
     except ImportError as exc:
         if "MUJOCO_GL" in str(exc) or "OpenGL" in str(exc):
-            raise RuntimeError(gl_unavailable_message(exc)) from None
+            raise OffscreenGLError(gl_unavailable_message(exc)) from None
         raise ImportError("rendering videos needs mujoco: pip install 'jaxretrieve[sim]'") from None
     except RuntimeError as exc:  # e.g. "invalid value for environment variable MUJOCO_GL"
-        raise RuntimeError(gl_unavailable_message(exc)) from None
+        raise OffscreenGLError(gl_unavailable_message(exc)) from None
     return mujoco
 
 
@@ -602,9 +617,20 @@ def _make_renderer(mujoco, model, width: int, height: int):
             raise ValueError(
                 f"{exc} (raise <visual><global offwidth/offheight> or render smaller)"
             ) from None
-        raise RuntimeError(gl_unavailable_message(exc)) from None
+        raise OffscreenGLError(gl_unavailable_message(exc)) from None
     except Exception as exc:  # noqa: BLE001 - every GL failure becomes the same one line
-        raise RuntimeError(gl_unavailable_message(exc)) from None
+        raise OffscreenGLError(gl_unavailable_message(exc)) from None
+
+
+def check_offscreen_gl() -> None:
+    """Makes (and frees) a tiny offscreen GL context; one-line RuntimeError if none can be made.
+
+    Cheap (an empty model, 16 x 16 pixels): callers run it before minutes of motion planning.
+    """
+    mujoco = _import_mujoco()
+    model = mujoco.MjModel.from_xml_string("<mujoco><worldbody/></mujoco>")
+    renderer = _make_renderer(mujoco, model, 16, 16)
+    renderer.close()
 
 
 @dataclasses.dataclass(frozen=True)
@@ -840,7 +866,7 @@ def render_qpos_video(
         settings: `VideoSettings`.
 
     Raises:
-        RuntimeError: one line, when no OpenGL context can be made (names MUJOCO_GL).
+        OffscreenGLError: one line, when no OpenGL context can be made (names MUJOCO_GL).
         ValueError: bad paths, a qpos of the wrong size, or a frame index out of range.
     """
     mujoco = _import_mujoco()
@@ -879,11 +905,13 @@ def render_qpos_video(
 
             fd, tmp_mp4 = tempfile.mkstemp(prefix=f".{mp4.name}.", suffix=".mp4", dir=mp4.parent)
             os.close(fd)
-            writer = imageio.get_writer(
-                tmp_mp4, format="FFMPEG", fps=settings.fps, codec="libx264",
-                quality=settings.quality, macro_block_size=2, pixelformat="yuv420p",
-                ffmpeg_log_level="error",
-            )  # fmt: skip
+            with warnings.catch_warnings():  # JAX warns on any fork; ffmpeg is exec'd at once
+                warnings.simplefilter("ignore", RuntimeWarning)
+                writer = imageio.get_writer(
+                    tmp_mp4, format="FFMPEG", fps=settings.fps, codec="libx264",
+                    quality=settings.quality, macro_block_size=2, pixelformat="yuv420p",
+                    ffmpeg_log_level="error",
+                )  # fmt: skip
         for k, q in enumerate(qs):
             data.qpos[:] = q
             mujoco.mj_forward(model, data)
@@ -946,7 +974,7 @@ def render_video(
         A `VideoResult`.
 
     Raises:
-        RuntimeError: one line, when no OpenGL context can be made (names MUJOCO_GL).
+        OffscreenGLError: one line, when no OpenGL context can be made (names MUJOCO_GL).
         ValueError: bad paths or trajectories.
     """
     scene = _as_scene(scene)

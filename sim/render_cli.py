@@ -104,7 +104,21 @@ def add_render_command(subparsers) -> None:
 
 
 def run_render(args) -> int:
-    """Runs `render` (see the module docstring); returns the exit status (0)."""
+    """Runs `render` (see the module docstring); returns the exit status (0).
+
+    Raises:
+        ValueError: every error the user can cause, a missing OpenGL context included (one
+            line; `FileNotFoundError` for a missing scene file).
+    """
+    from .render import OffscreenGLError
+
+    try:
+        return _run(args)
+    except OffscreenGLError as exc:
+        raise ValueError(str(exc)) from None
+
+
+def _run(args) -> int:
     if args.out is None and args.video is None:
         raise ValueError("render: give --out scene.png and/or --video out.mp4")
     if args.frame_png is not None and args.video is None:
@@ -156,6 +170,7 @@ def run_render(args) -> int:
     plan = None
     trajectories = None
     if args.video is not None:
+        R.check_offscreen_gl()  # fail in one line now, not after minutes of planning
         try:
             from jaxretrieve.motion import instance_seed, plan_with_motion
         except ImportError as exc:
@@ -212,7 +227,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         args = parser.parse_args(argv)
         return int(args.run(args))
-    except (ValueError, OSError, RuntimeError) as exc:
+    except (ValueError, OSError) as exc:
         msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
         print(f"jaxretrieve: error: {msg}", file=sys.stderr)
         return 2
