@@ -830,6 +830,10 @@ def _prepare_visuals(mujoco, model, scene: jr.Scene) -> None:
     model.vis.global_.offheight = max(int(model.vis.global_.offheight), 1080)
 
 
+_FORK_WARNING = r"os\.fork\(\) was called"
+"""JAX warns whenever the process forks; imageio-ffmpeg's subprocess execs ffmpeg at once."""
+
+
 def _lower_floor(mujoco, model, scn, drop_m: float = 0.01) -> None:
     """Draws the floor plane `drop_m` lower: its plane z = 0 coincides with the table top and
     the two would flicker against each other (depth fighting). Picture only: the model and
@@ -905,8 +909,8 @@ def render_qpos_video(
 
             fd, tmp_mp4 = tempfile.mkstemp(prefix=f".{mp4.name}.", suffix=".mp4", dir=mp4.parent)
             os.close(fd)
-            with warnings.catch_warnings():  # JAX warns on any fork; ffmpeg is exec'd at once
-                warnings.simplefilter("ignore", RuntimeWarning)
+            with warnings.catch_warnings():
+                warnings.filterwarnings("ignore", _FORK_WARNING, RuntimeWarning)
                 writer = imageio.get_writer(
                     tmp_mp4, format="FFMPEG", fps=settings.fps, codec="libx264",
                     quality=settings.quality, macro_block_size=2, pixelformat="yuv420p",
@@ -919,7 +923,9 @@ def render_qpos_video(
             _lower_floor(mujoco, model, renderer.scene)
             img = renderer.render()
             if writer is not None:
-                writer.append_data(img)
+                with warnings.catch_warnings():  # the first frame starts ffmpeg
+                    warnings.filterwarnings("ignore", _FORK_WARNING, RuntimeWarning)
+                    writer.append_data(img)
             if k == index:
                 still = img.copy()
         if writer is not None:
