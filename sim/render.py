@@ -6,7 +6,9 @@ open front face y = 0 at the bottom of the picture. Drawn, bottom to top:
 
 - the camera's occlusion shadows: for every voxel column of the occluded-volume grid of
   `jaxretrieve`'s perception (`PerceptionSettings.voxel_m`), the fraction of the column's voxels
-  hidden from the camera by the objects present, in grey (darker = more of the column hidden).
+  hidden from the camera by the objects present, in grey: opacity proportional to the hidden
+  height of the column over the tallest object's height (shadows of objects lower than the
+  camera are never taller than the object).
   These are the perception layer's own per-column counts (`column_shadows_one`: per column and
   object, the hidden voxels form a prefix from the floor up; the union over objects is the
   longest prefix), so the shadows summed over the grid are exactly `occluded_volume`
@@ -26,17 +28,24 @@ The output is a PNG of a fixed size (`TOP_VIEW_SIZE_PX`), written atomically (te
 then rename), with no time stamp or version in its metadata: the same input gives the same bytes
 with the same matplotlib and FreeType. Only the Agg canvas is used (no pyplot, no GUI backend).
 
-Videos. `render_video` replays the joint trajectories of a plan (the motion layer's
-`Trajectory` objects, e.g. from `plan_with_motion`) kinematically in the motion layer's own
-model (`jaxretrieve.motion.build_model(scene, free_objects=True)`): the arm follows each
-segment's joint path at a fixed joint speed; while an object is held it moves rigidly with the
-hand (the pose relative to the hand at the grasp is kept: a weld, the same grasp the motion layer
-plans with); once released it stays at its release point. There is no physics in this replay:
-it shows the plan, not a simulation of its execution. `render_qpos_video` renders any sequence
-of `qpos` of a model (for instance the states an MJX executor recorded).
+Videos. `render_video` shows the execution of the joint trajectories of a plan (the motion
+layer's `Trajectory` objects, e.g. from `plan_with_motion`) in one of two ways:
+
+- "sim" (default): simulated with the `sim` executor's model and schedule (`simulated_frames`):
+  the same steps as its plain-MuJoCo engine, i.e. position-controlled joints tracking the
+  time-parameterized reference, a weld grasp switched on at the grasp and off at the drop (the
+  dropped object is parked out of view), physics for everything else (pushed neighbours move);
+- "kinematic": the joint paths replayed without physics in the motion layer's own model
+  (`jaxretrieve.motion.build_model(scene, free_objects=True)`, `replay_frames`): the arm follows
+  each segment at a fixed joint speed; a held object moves rigidly with the hand (its pose
+  relative to the hand at the grasp is kept); a released one stays where it was let go.
+
+`render_qpos_video` renders any sequence of `qpos` of a model. Objects are coloured by role as
+in the top view (target red, obstacles blue); the collision proxies are hidden.
 
 Offscreen OpenGL: MuJoCo picks its GL backend from `MUJOCO_GL` when `mujoco` is first imported.
-If it is unset and no display is present, this module sets it to "egl" before that import. When
+If it is unset and no display is present, `sim._gl.default_offscreen_gl` sets it to "egl"; this
+only helps if it runs before that import (set MUJOCO_GL yourself when in doubt). When
 no GL context can be made, the functions raise `OffscreenGLError` (a `RuntimeError`) with one line
 naming MUJOCO_GL and what to install (`gl_unavailable_message`).
 """
@@ -47,7 +56,6 @@ import dataclasses
 import io
 import math
 import os
-import sys
 import tempfile
 import textwrap
 import warnings
@@ -58,6 +66,8 @@ from typing import Any
 import numpy as np
 
 import jaxretrieve as jr
+
+from ._gl import default_offscreen_gl
 
 __all__ = [
     "ROLE_COLOURS",
@@ -76,6 +86,8 @@ __all__ = [
     "render_qpos_video",
     "render_top_view",
     "render_video",
+    "SimulatedFrames",
+    "simulated_frames",
     "replay_frames",
 ]
 
@@ -582,17 +594,6 @@ def gl_unavailable_message(cause: BaseException | str) -> str:
     )
 
 
-def default_offscreen_gl() -> None:
-    """Sets MUJOCO_GL=egl when it is unset, no display is present and mujoco is not imported yet.
-
-    MuJoCo reads MUJOCO_GL once, when `mujoco` is first imported; its default on Linux (GLFW)
-    needs a display. Called when this module is imported.
-    """
-    if "mujoco" not in sys.modules and not os.environ.get("MUJOCO_GL"):
-        if not os.environ.get("DISPLAY") and not os.environ.get("WAYLAND_DISPLAY"):
-            os.environ["MUJOCO_GL"] = "egl"
-
-
 default_offscreen_gl()
 
 
@@ -644,6 +645,9 @@ class VideoSettings:
         pause_s: still frames at the start and after each pick.
         camera: "front" (oblique, from the front right, above the arm) or "top" (from above).
         quality: imageio-ffmpeg quality (0-10).
+        replay: "sim" (`render_video` simulates the execution with the `sim` executor's
+            model, plain MuJoCo) or "kinematic" (joint paths replayed without physics).
+        playback_speed: simulated seconds per video second ("sim").
     """
 
     width: int = 640
@@ -653,6 +657,8 @@ class VideoSettings:
     pause_s: float = 0.4
     camera: str = "front"
     quality: int = 7
+    replay: str = "sim"
+    playback_speed: float = 1.0
 
     def __post_init__(self):
         for name in ("width", "height", "fps"):
@@ -666,6 +672,10 @@ class VideoSettings:
             raise ValueError(f"joint_speed_rad_s: expected > 0, got {self.joint_speed_rad_s!r}")
         if not (math.isfinite(self.pause_s) and self.pause_s >= 0):
             raise ValueError(f"pause_s: expected >= 0, got {self.pause_s!r}")
+        if self.replay not in ("sim", "kinematic"):
+            raise ValueError(f"replay: expected 'sim' or 'kinematic', got {self.replay!r}")
+        if not (math.isfinite(self.playback_speed) and self.playback_speed > 0):
+            raise ValueError(f"playback_speed: expected > 0, got {self.playback_speed!r}")
         if self.camera not in ("front", "top"):
             raise ValueError(f"camera: expected 'front' or 'top', got {self.camera!r}")
 
@@ -792,6 +802,103 @@ def replay_frames(
             yield qpos.copy(), f"pick {k + 1} of {len(trajectories)}: object {obj} done"
 
 
+@dataclasses.dataclass(frozen=True)
+class SimulatedFrames:
+    """States of a simulated execution sampled for a video (`simulated_frames`).
+
+    Attributes:
+        model: the scene's simulation model (`sim` executor's model with the scene's sizes).
+        qpos: (F, nq) the state at each video frame.
+        labels: (F,) caption of each frame ("pick 2 of 3: object 5, held").
+        step: (F,) the simulation step of each frame.
+        lift_frame: first frame in which the last pick's object is held (None without picks).
+    """
+
+    model: Any
+    qpos: np.ndarray
+    labels: tuple[str, ...]
+    step: np.ndarray
+    lift_frame: int | None
+
+
+def simulated_frames(
+    scene: jr.Scene,
+    trajectories: Sequence[Any],
+    *,
+    fps: int = 30,
+    playback_speed: float = 1.0,
+    sim_settings: Any = None,
+) -> SimulatedFrames:
+    """Executes a plan in plain MuJoCo with the `sim` executor's model and schedule, and samples
+    the states for a video.
+
+    The steps are those of the executor's "mujoco" engine (`sim.execute`): the same model
+    (`build_sim_model`, the scene's fields from its `Schedule`), the same position-controlled
+    joint reference and the same grip / park weld switching per step (`reference`), from the
+    same initial state. Every `round(playback_speed / (fps * dt))`-th state is kept, so the
+    video runs at `playback_speed` times real time.
+
+    Args:
+        scene: the scene.
+        trajectories: the plan's `Trajectory` objects (or `sim.Pick`s), in pick order.
+        fps: video frames per second.
+        playback_speed: simulated seconds per video second.
+        sim_settings: `sim.SimSettings` (default `SimSettings()`).
+    """
+    mujoco = _import_mujoco()
+    import jax
+    import jax.numpy as jnp
+
+    from ._execute import _sched_arrays, reference, scene_model
+    from ._model import build_sim_model
+    from ._schedule import Pick, make_schedule, picks_from_trajectories
+
+    if not (math.isfinite(playback_speed) and playback_speed > 0):
+        raise ValueError(f"playback_speed: expected > 0, got {playback_speed!r}")
+    picks = [t if isinstance(t, Pick) else picks_from_trajectories([t])[0] for t in trajectories]
+    sm = build_sim_model(
+        scene.n_objects,
+        sim_settings,
+        shelf_size=tuple(scene.shelf_size),
+        robot_xy=tuple(scene.robot_xy),
+    )
+    sch = make_schedule(sm, [scene], [picks], [bool(picks)])
+    model = scene_model(sm, sch, 0)
+    data = mujoco.MjData(model)
+    mujoco.mj_resetData(model, data)
+    data.qpos[:] = sch.qpos0[0]
+    dt = float(model.opt.timestep)
+    n_steps = int(sch.n_steps[0])
+    sc = jax.tree_util.tree_map(lambda a: a[0], _sched_arrays(sch))
+    steps = jnp.arange(n_steps, dtype=jnp.int32)
+    ctrl, eq = jax.jit(jax.vmap(lambda i: reference(sc, i, dt)))(steps)
+    control = np.concatenate([np.asarray(ctrl, float), np.asarray(eq, float)], axis=1)
+    spec = mujoco.mjtState.mjSTATE_CTRL | mujoco.mjtState.mjSTATE_EQ_ACTIVE
+    stride = max(1, int(round(playback_speed / (fps * dt))))
+    grip_on, release = sch.grip_on[0], sch.release[0]
+    order = [int(p.obj) for p in picks]
+    qs, labels, kept = [data.qpos.copy()], ["start"], [0]
+    for j in range(n_steps):
+        mujoco.mj_setState(model, data, control[j], spec)
+        mujoco.mj_step(model, data)
+        if (j + 1) % stride == 0 or j + 1 == n_steps:
+            qs.append(data.qpos.copy())
+            kept.append(j + 1)
+            label = "settling"
+            for k, o in enumerate(order):
+                if j + 1 >= grip_on[o] and j + 1 < release[o]:
+                    label = f"pick {k + 1} of {len(order)}: object {o}, held"
+                elif j + 1 >= sch.pick_start[0][k] and j + 1 < grip_on[o]:
+                    label = f"pick {k + 1} of {len(order)}: object {o}, approach"
+            labels.append(label)
+    lift = None
+    if order:
+        last = order[-1]
+        hits = [f for f, st in enumerate(kept) if grip_on[last] <= st < release[last]]
+        lift = hits[0] if hits else None
+    return SimulatedFrames(model, np.asarray(qs), tuple(labels), np.asarray(kept), lift)
+
+
 def _quat_mat(mujoco, quat: np.ndarray) -> np.ndarray:
     mat = np.zeros(9)
     mujoco.mju_quat2Mat(mat, np.asarray(quat, float))
@@ -801,7 +908,8 @@ def _quat_mat(mujoco, quat: np.ndarray) -> np.ndarray:
 def _prepare_visuals(mujoco, model, scene: jr.Scene) -> None:
     """Visual-only changes to a model of the motion layer's layout (nothing a replay collides).
 
-    Hides the held copies of the objects (collision geoms of the hand); makes the table opaque,
+    Hides the collision proxies (the motion layer's held copies of the objects in the hand, the
+    simulation model's wall capsules inside the objects); makes the table opaque,
     the walls and the ceiling see-through; allows large frames. (`_lower_floor` moves the floor's
     picture down in each rendered scene.)
     """
@@ -810,8 +918,8 @@ def _prepare_visuals(mujoco, model, scene: jr.Scene) -> None:
         return mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, name)
 
     for i in range(scene.n_objects):
-        for roll in (0, 1):
-            g = geom(f"carried{i}_r{roll}")
+        for name in (f"carried{i}_r0", f"carried{i}_r1", f"objwall{i}"):  # collision proxies
+            g = geom(name)
             if g >= 0:
                 model.geom_rgba[g, 3] = 0.0
     for name, rgba in (
@@ -823,6 +931,13 @@ def _prepare_visuals(mujoco, model, scene: jr.Scene) -> None:
     ):
         if geom(name) >= 0:
             model.geom_rgba[geom(name)] = rgba
+    for i in range(
+        scene.n_objects
+    ):  # colour by role (a shared model's colours are not the scene's)
+        g = geom(f"obj{i}")
+        if g >= 0:
+            role = "target" if i == scene.target else "obstacle"
+            model.geom_rgba[g] = (*(hex_rgb_float(ROLE_COLOURS[role])), 1.0)
     floor = geom("floor")
     if floor >= 0:
         model.geom_rgba[floor] = (0.8, 0.8, 0.82, 1.0)
@@ -832,6 +947,11 @@ def _prepare_visuals(mujoco, model, scene: jr.Scene) -> None:
 
 _FORK_WARNING = r"os\.fork\(\) was called"
 """JAX warns whenever the process forks; imageio-ffmpeg's subprocess execs ffmpeg at once."""
+
+
+def hex_rgb_float(colour: str) -> tuple[float, float, float]:
+    """'#rrggbb' -> (r, g, b) in [0, 1]."""
+    return tuple(int(colour[i : i + 2], 16) / 255.0 for i in (1, 3, 5))
 
 
 def _lower_floor(mujoco, model, scn, drop_m: float = 0.01) -> None:
@@ -964,7 +1084,7 @@ def render_video(
     frame_index: int | None = None,
     settings: VideoSettings = VideoSettings(),
 ) -> VideoResult:
-    """Renders the kinematic replay of a plan's joint trajectories offscreen (module docstring).
+    """Renders the execution of a plan's joint trajectories offscreen (module docstring).
 
     Args:
         scene: the scene (a `Scene`, or a `SceneBatch` of one scene).
@@ -972,9 +1092,11 @@ def render_video(
             of `jaxretrieve.motion.plan_with_motion`).
         out_mp4: MP4 path, written atomically; None: no video.
         frame_png: PNG path of one frame, written atomically; None: no PNG.
-        frame_index: frame of the PNG; default the first frame in which the last pick's object
-            (the target on a successful plan) is lifted, or the middle frame without a plan.
-        settings: `VideoSettings`.
+        frame_index: frame of the PNG; default a frame in which the last pick's object (the
+            target on a successful plan) is held on its way out, or the middle frame without
+            a plan.
+        settings: `VideoSettings`; `settings.replay` picks the simulated execution ("sim",
+            `simulated_frames`) or the kinematic replay ("kinematic", `replay_frames`).
 
     Returns:
         A `VideoResult`.
@@ -984,17 +1106,24 @@ def render_video(
         ValueError: bad paths or trajectories.
     """
     scene = _as_scene(scene)
-    mujoco = _import_mujoco()
-    from jaxretrieve.motion import build_model
+    if settings.replay == "sim":
+        sim = simulated_frames(
+            scene, trajectories, fps=settings.fps, playback_speed=settings.playback_speed
+        )
+        model, frames = sim.model, list(sim.qpos)
+        if frame_index is None and sim.lift_frame is not None:
+            held = [k for k, lab in enumerate(sim.labels) if lab == sim.labels[sim.lift_frame]]
+            frame_index = held[(3 * len(held)) // 10]
+    else:
+        from jaxretrieve.motion import build_model
 
-    model = build_model(scene, free_objects=True)
-    frames = list(replay_frames(scene, trajectories, model, settings))
-    if frame_index is None and trajectories:
-        last = len(trajectories)
-        want = f"pick {last} of {last}: object {int(trajectories[-1].obj)}, retreat"
-        hits = [k for k, (_, label) in enumerate(frames) if label == want]
-        frame_index = hits[0] if hits else None
-    del mujoco
+        model = build_model(scene, free_objects=True)
+        frames = list(replay_frames(scene, trajectories, model, settings))
+        if frame_index is None and trajectories:
+            last = len(trajectories)
+            want = f"pick {last} of {last}: object {int(trajectories[-1].obj)}, retreat"
+            hits = [k for k, (_, label) in enumerate(frames) if label == want]
+            frame_index = hits[0] if hits else None
     return render_qpos_video(
         model,
         frames,

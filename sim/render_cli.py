@@ -7,9 +7,10 @@ FILE is a scene file of format jaxretrieve.scene/1 (.json or .jsonl, read with
 `jaxretrieve.read_scenes`). `--out` draws the top view (`sim.render.render_top_view`) with the
 plan of the chosen planner, case and edge rule. `--video` plans scene K with the motion layer
 (`plan_with_motion`, motion seed `instance_seed(S, N, K)`, as `jaxretrieve plan --motion ompl`
-does) and renders the execution offscreen (`sim.render.render_video`); with `--out` as well, the
-top view shows that same motion-level plan. User errors raise `ValueError` (the CLI prints one
-line and exits 2).
+does) and renders its execution offscreen (`sim.render.render_video`: by default simulated with
+the `sim` executor's model and controls in plain MuJoCo; `--replay kinematic` replays the joint
+paths without physics); with `--out` as well, the top view shows that same motion-level plan.
+User errors raise `ValueError` (the CLI prints one line and exits 2).
 """
 
 from __future__ import annotations
@@ -100,6 +101,16 @@ def add_render_command(subparsers) -> None:
         "--joint-speed", type=_positive_float, default=1.5, help="--video replay speed (rad/s)"
     )
     r.add_argument("--camera", default="front", choices=["front", "top"], help="--video view")
+    r.add_argument(
+        "--replay",
+        default="sim",
+        choices=["sim", "kinematic"],
+        help="--video: the simulated execution (the sim executor's model and controls, plain "
+        "MuJoCo; default) or the joint paths replayed without physics",
+    )
+    r.add_argument(
+        "--speed", type=_positive_float, default=1.0, help="--video --replay sim: playback speed"
+    )
     r.set_defaults(run=run_render)
 
 
@@ -159,6 +170,8 @@ def _run(args) -> int:
             fps=args.fps,
             joint_speed_rad_s=args.joint_speed,
             camera=args.camera,
+            replay=args.replay,
+            playback_speed=args.speed,
         )
     scenes = jr.read_scenes(args.file)
     k = args.index
