@@ -373,3 +373,26 @@ def test_simulated_execution_carries_the_target_out():
     held = [k for k, lab in enumerate(sim.labels) if lab.endswith("held")]
     y = sim.qpos[held, adr + 1]
     assert y[0] > 0.2 and y.min() < 0.0, "the target did not leave the shelf while held"
+
+
+@pytest.mark.slow
+def test_simulated_frames_reproduce_the_executors_mujoco_engine():
+    """The states the video shows are the executor's: where the plain-MuJoCo engine records the
+    held object's y and drop error just before the release, the frames hold the same state."""
+    from jaxretrieve.motion import plan_with_motion
+    from sim import build_sim_model, make_schedule, picks_from_trajectories
+    from sim._execute import _run_c
+
+    scene = jr.Scene.create([[0.45, 0.25]], [0.028], [0.065], 0)
+    plan, trajectories = plan_with_motion(scene, jr.PlannerSettings())
+    sm = build_sim_model(1)
+    sch = make_schedule(sm, [scene], [picks_from_trajectories(trajectories)], [plan.success])
+    acc = _run_c(sm, sch, "mujoco", None, 500)
+    dt = sm.settings.timestep_s
+    sim = R.simulated_frames(scene, trajectories, fps=round(1 / dt))  # every step
+    release = int(sch.release[0, 0])
+    f = int(np.flatnonzero(sim.step == release)[0])  # the state after step index release - 1
+    pos = sim.qpos[f, sm.obj_qpos_adr[0] : sm.obj_qpos_adr[0] + 3]
+    assert pos[1] == pytest.approx(float(acc.out_y[0, 0]), abs=1e-5)
+    carry = np.linalg.norm(pos - sch.drop_xyz[0, 0])
+    assert carry == pytest.approx(float(acc.carry_err[0, 0]), abs=1e-5)
