@@ -711,7 +711,7 @@ def _rest_pose(scene: jr.Scene, i: int) -> np.ndarray:
     return pose
 
 
-def _hand_pose(mujoco, model, data, body: int) -> np.ndarray:
+def _hand_pose(data, body: int) -> np.ndarray:
     pose = np.eye(4)
     pose[:3, :3] = data.xmat[body].reshape(3, 3)
     pose[:3, 3] = data.xpos[body]
@@ -788,7 +788,7 @@ def replay_frames(
                 if seg.held is not None:
                     data.qpos[:] = qpos
                     mujoco.mj_kinematics(model, data)
-                    hand = _hand_pose(mujoco, model, data, index.hand_body)
+                    hand = _hand_pose(data, index.hand_body)
                     if hand_to_obj is None:  # the grasp: keep the object's pose in the hand
                         rest = np.eye(4)
                         rest[:3, :3] = _quat_mat(mujoco, qpos[obj_adr[obj] + 3 : obj_adr[obj] + 7])
