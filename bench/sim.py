@@ -16,7 +16,7 @@ executed per second (scene-steps/s over the instances' mean full length in steps
 ratio to plain MuJoCo of the same run. `--full` executes the whole schedules instead (B scenes
 in one call) and reports the outcome counts too.
 
-    python -m bench sim --batch 1 64 512 --out bench/results_sim_cpu.jsonl
+    python -m bench sim --batch 1 64 512 --out bench/results/sim_cpu.jsonl
 """
 
 from __future__ import annotations
