@@ -1,0 +1,352 @@
+"""The reproduction report: statistics, claims rules, table layout, atomic output, CLI errors."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+
+import numpy as np
+import pytest
+
+from jaxretrieve import PAPER_TABLE
+from jaxretrieve import _report as R
+
+
+def _cell(case, planner, n, relocated, success, setting="task", replan="always", time_s=None):
+    relocated = np.asarray(relocated, np.int64)
+    success = np.asarray(success, bool)
+    return R.Cell(
+        setting,
+        case,
+        planner,
+        replan,
+        n,
+        relocated,
+        success,
+        dict.fromkeys(R.FAILURE_KINDS, 0),
+        time_s=None if time_s is None else np.asarray(time_s, np.float64),
+    )
+
+
+def _sample(mean_target: float, size: int, rng) -> np.ndarray:
+    """Integer counts >= 1 whose mean is close to mean_target."""
+    lo = math.floor(mean_target)
+    frac = mean_target - lo
+    return lo + (rng.random(size) < frac).astype(np.int64)
+
+
+# --------------------------------------------------------------------------- statistics
+
+
+def test_wilson_known_values():
+    # 18 / 20 and 0 / 20: the standard Wilson score intervals.
+    lo, hi = R.wilson_interval(18, 20)
+    assert lo == pytest.approx(0.6990, abs=5e-4) and hi == pytest.approx(0.9721, abs=5e-4)
+    lo, hi = R.wilson_interval(0, 20)
+    assert lo == 0.0 and hi == pytest.approx(0.1611, abs=5e-4)
+
+
+@pytest.mark.parametrize("k,n", [(0, 1), (1, 1), (3, 7), (50, 100), (999, 1000)])
+def test_wilson_contains_estimate(k, n):
+    lo, hi = R.wilson_interval(k, n)
+    assert 0.0 <= lo <= k / n <= hi <= 1.0
+
+
+def test_newcombe_published_example():
+    # Newcombe (1998), Stat. Med. 17:873, method 10, example (a): 56/70 - 48/80.
+    lo, hi = R.newcombe_interval(56, 70, 48, 80)
+    assert lo == pytest.approx(0.0524, abs=5e-4) and hi == pytest.approx(0.3339, abs=5e-4)
+
+
+def test_bad_counts_rejected():
+    with pytest.raises(ValueError, match="n"):
+        R.wilson_interval(1, 0)
+    with pytest.raises(ValueError, match="k"):
+        R.wilson_interval(5, 4)
+
+
+# --------------------------------------------------------------------------- claims
+
+
+def _paper_like_index(rng, proposed_mean, vfh_mean, distance_mean, size=400, succ=None):
+    """Case I, N = 20 cells with the given means (all successes unless succ given)."""
+    succ = succ or {}
+    cells = []
+    for planner, mean in (
+        ("proposed", proposed_mean),
+        ("vfh", vfh_mean),
+        ("distance", distance_mean),
+    ):
+        k = succ.get(planner, size)
+        ok = np.zeros(size, bool)
+        ok[:k] = True
+        cells.append(_cell("I", planner, 20, _sample(mean, size, rng), ok))
+    return R.CellIndex(cells)
+
+
+def _checks_by_id(index, claims=None):
+    claims = claims or R.paper_claims((20,))
+    cols = [R.Column("task", "task", "always")]
+    return {c.id: checks[0] for c, checks in R.evaluate_columns(claims, index, cols, None)}
+
+
+def test_reduction_claim_that_holds_and_one_that_does_not():
+    rng = np.random.default_rng(0)
+    # The paper's means (3.6 vs 5.00 / 5.21): the reductions reproduce.
+    holds = _checks_by_id(_paper_like_index(rng, 3.6, 5.0, 5.21))
+    assert holds["red-vfh"].verdict == "yes"
+    assert holds["red-vfh"].value == pytest.approx(0.28, abs=0.03)
+    assert holds["red-distance-obst"].verdict == "yes"
+    # The proposed planner relocates more than the baselines: opposite sign.
+    fails = _checks_by_id(_paper_like_index(rng, 3.8, 2.8, 2.7))
+    assert fails["red-vfh"].verdict == "no" and fails["red-vfh"].value < 0
+    assert fails["red-distance"].verdict == "no"
+
+
+def test_reduction_sign_only():
+    # Same sign, far smaller reduction, many instances: sign only.
+    rng = np.random.default_rng(1)
+    chk = _checks_by_id(_paper_like_index(rng, 4.5, 5.0, 5.21, size=20000))["red-vfh"]
+    assert chk.verdict == "sign only" and 0 < chk.value < 0.2
+
+
+def test_success_claim_that_holds_and_one_that_does_not():
+    rng = np.random.default_rng(2)
+    # Paper, Case I N = 20: proposed 90%, VFH+ 75%. Ours: 18 of 20 and 400 of 400.
+    index = R.CellIndex(
+        [
+            _cell("I", "proposed", 20, _sample(3.6, 20, rng), [True] * 18 + [False] * 2),
+            _cell("I", "vfh", 20, _sample(5.0, 400, rng), [True] * 400),
+        ]
+    )
+    checks = _checks_by_id(index)
+    assert checks["success-I-proposed-20"].verdict == "yes"
+    assert checks["success-I-proposed-20"].value == pytest.approx(0.9)
+    assert checks["success-I-vfh-20"].verdict == "no"  # 100% of 400 against 15 of 20
+    assert checks["success-I-distance-20"].value is None  # not run
+
+
+def test_inequality_claims():
+    rng = np.random.default_rng(3)
+    cells = [
+        _cell("I", "proposed", 20, _sample(3.0, 10, rng), [True] * 10, time_s=[1.0] * 10),
+        _cell("II", "proposed", 20, _sample(3.0, 10, rng), [True] * 10, time_s=[2.0] * 10),
+        _cell(
+            "III", "proposed", 20, _sample(3.0, 10, rng), [True] * 9 + [False], time_s=[0.5] * 10
+        ),
+    ]
+    checks = _checks_by_id(R.CellIndex(cells))
+    assert checks["case3-success"].verdict == "yes"  # 90% < 100%
+    assert checks["case3-time"].verdict == "yes"
+    assert checks["per-action-8s"].verdict == "yes"
+    slow = [dataclasses_replace_time(c, 40.0) for c in cells]
+    assert _checks_by_id(R.CellIndex(slow))["per-action-8s"].verdict == "no"
+
+
+def dataclasses_replace_time(cell, t):
+    import dataclasses
+
+    return dataclasses.replace(cell, time_s=np.full(cell.instances, t))
+
+
+def test_table3_claims_from_simulate_rows():
+    rows = [
+        {
+            "planner": p,
+            "case": "I",
+            "n_objects": 20,
+            "instances": 10,
+            "planned_success_rate": s / 100,
+            "executed_success_rate": s / 100,
+            "mean_relocated": rel,
+            "sd_relocated": rsd,
+            "mean_total_time_s": t,
+            "sd_total_time_s": tsd,
+            "mean_execution_time_s": 1.0,
+            "displaced_objects_per_instance": 0.0,
+        }
+        for p, (t, tsd, rel, rsd, s) in R.PAPER_TABLE3.items()
+    ]
+    claims = [c for c in R.paper_claims((20,)) if c.table3]
+    cols = [R.Column("sim", "sim", "always", table3=True)]
+    got = {c.id: ch[0] for c, ch in R.evaluate_columns(claims, R.CellIndex([]), cols, rows)}
+    assert got["t3-time-distance"].value == pytest.approx(0.322, abs=1e-3)
+    assert all(ch.verdict == "yes" for ch in got.values())
+    # No Table III rows: not run.
+    got = {c.id: ch[0] for c, ch in R.evaluate_columns(claims, R.CellIndex([]), cols, None)}
+    assert all(ch.value is None for ch in got.values())
+
+
+def test_claims_cover_every_paper_cell():
+    ids = {c.id for c in R.paper_claims()}
+    for case, planner, n in PAPER_TABLE:
+        assert f"success-{case}-{planner}-{n}" in ids
+    assert {"red-vfh", "red-distance", "red-vfh-obst", "red-distance-obst"} <= ids
+    assert {"t3-time-distance", "t3-time-vfh", "t3-objects-distance", "t3-objects-vfh"} <= ids
+
+
+@pytest.mark.parametrize(
+    "reason,kind",
+    [
+        ("no path to the target in the T-graph", "T-graph dead end"),
+        ("time limit", "time limit"),
+        ("target unseen and no accessible object", "search dead end"),
+        ("motion failed for every accessible object", "motion failure"),
+        ("motion failures exhausted the angle ranges", "motion failure"),
+    ],
+)
+def test_failure_classes(reason, kind):
+    assert R.classify_failure(reason) == kind
+
+
+# --------------------------------------------------------------------------- tables
+
+
+def _rows_of(md: str) -> list[list[str]]:
+    return [line.strip("|").split("|") for line in md.splitlines()]
+
+
+def test_table1_layout():
+    rng = np.random.default_rng(4)
+    cells = [
+        _cell(c, p, n, _sample(3.0, 50, rng), [True] * 50, time_s=[1.0] * 50)
+        for c in ("I", "II")
+        for p in R.PLANNERS
+        for n in (12, 16, 20)
+    ]
+    md = R.format_table1(R.CellIndex(cells).getter("task"))
+    rows = _rows_of(md)
+    assert len(rows) == 2 + 2 * 4  # header, separator, 2 cases x 4 measures
+    assert all(len(r) == 2 + 9 for r in rows)
+    assert rows[0][2].strip() == "N = 12 Proposed" and rows[0][10].strip() == "N = 20 VFH+"
+    # Case I, N = 20, VFH+ #relocated: ours, the paper's 5.00 (1.94) and the difference.
+    cell = rows[2][10]
+    ours = float(cell.split("<br>")[0].split(" ")[1])
+    mean = cells[8].relocated().mean  # ("I", "vfh", 20)
+    assert ours == pytest.approx(mean, abs=0.005)
+    assert "*5.00 (1.94)*" in cell and f"Δ {mean - 5.0:+.2f}" in cell
+    # Success row: percentages and points.
+    assert rows[3][2].split("<br>")[:2] == [" 100.0", "*95*"]
+    # Without times: two measures per case.
+    assert len(_rows_of(R.format_table1(R.CellIndex(cells).getter("task"), times=False))) == 6
+
+
+def test_table2_and_table3_layout():
+    md = R.format_table2(R.CellIndex([]).getter("task"))
+    rows = _rows_of(md)
+    assert len(rows) == 2 + 4 and all(len(r) == 4 for r in rows)
+    assert "*4.50 (1.47)*" in rows[2][3]  # the paper's Case III, N = 20
+    md3 = R.format_table3(None)
+    rows3 = _rows_of(md3)
+    assert [r[0].strip() for r in rows3[2:4]] == ["Total time (s)", "#relocated objects"]
+    assert "*73.63 (25.37)*" in rows3[2][1] and all(len(r) == 4 for r in rows3)
+
+
+def test_claims_table_layout():
+    rng = np.random.default_rng(5)
+    index = _paper_like_index(rng, 3.6, 5.0, 5.21)
+    claims = R.paper_claims((20,))
+    cols = [R.Column("a", "task", "always"), R.Column("sim", "sim", "always", table3=True)]
+    ev = R.evaluate_columns(claims, index, cols, None)
+    rows = _rows_of(R.format_claims_table(ev, [c.label for c in cols]))
+    assert len(rows) == 2 + len(claims) and all(len(r) == 4 for r in rows)
+    red = next(r for r in rows if "28.0% fewer" in r[0])
+    assert red[1].strip() == "28.0%" and red[2].strip().endswith(": yes") and red[3].strip() == ""
+
+
+# --------------------------------------------------------------------------- output
+
+
+def _write(files: dict[str, str], fail_after: int | None = None):
+    def write(tmp):
+        for i, (name, text) in enumerate(files.items()):
+            if fail_after is not None and i == fail_after:
+                raise RuntimeError("interrupted")
+            (tmp / name).write_text(text)
+
+    return write
+
+
+def test_atomic_output_keeps_previous_report(tmp_path):
+    out = tmp_path / "report"
+    marker = json.dumps({"format": R.REPORT_FORMAT})
+    R.write_report_atomic(out, _write({R.RESULTS_FILE: marker, "README.md": "old"}))
+    assert (out / "README.md").read_text() == "old"
+    # A write interrupted half-way: the previous report stays, no temporary is left.
+    with pytest.raises(RuntimeError, match="interrupted"):
+        R.write_report_atomic(
+            out, _write({R.RESULTS_FILE: marker, "README.md": "new", "a.png": "x"}, fail_after=1)
+        )
+    assert (out / "README.md").read_text() == "old"
+    assert sorted(os.listdir(tmp_path)) == ["report"]
+    # A complete write replaces it.
+    R.write_report_atomic(out, _write({R.RESULTS_FILE: marker, "README.md": "new"}))
+    assert (out / "README.md").read_text() == "new"
+    assert sorted(os.listdir(tmp_path)) == ["report"]
+
+
+def test_out_that_is_not_a_report_is_refused(tmp_path):
+    (tmp_path / "file").write_text("x")
+    with pytest.raises(ValueError, match="not a folder"):
+        R.check_out_dir(tmp_path / "file")
+    other = tmp_path / "other"
+    other.mkdir()
+    (other / "notes.txt").write_text("mine")
+    with pytest.raises(ValueError, match="not a report folder"):
+        R.check_out_dir(other)
+    assert (other / "notes.txt").read_text() == "mine"
+    R.check_out_dir(tmp_path / "new")  # a new folder is fine
+    (tmp_path / "empty").mkdir()
+    R.check_out_dir(tmp_path / "empty")
+
+
+@pytest.mark.parametrize("bad", ["file", "other"])
+def test_cli_bad_out_is_one_line(tmp_path, capsys, bad):
+    from sim.reproduce import main
+
+    (tmp_path / "file").write_text("x")
+    (tmp_path / "other").mkdir()
+    (tmp_path / "other" / "x.txt").write_text("x")
+    rc = main(["--quick", "--out", str(tmp_path / bad)])
+    err = capsys.readouterr().err
+    assert rc == 2
+    assert len(err.strip().splitlines()) == 1 and "--out" in err and "Traceback" not in err
+
+
+def test_plugin_registers_reproduce():
+    import argparse
+
+    from sim.reproduce import add_reproduce_command, run
+
+    p = argparse.ArgumentParser()
+    add_reproduce_command(p.add_subparsers(dest="command"))
+    args = p.parse_args(["reproduce", "--quick", "--out", "r"])
+    assert args.run is run and args.quick and args.out == "r"
+
+
+def test_throughput_plot_from_bench_rows(tmp_path):
+    rows = [
+        {
+            "bench": "tgraph",
+            "impl": "jax",
+            "platform": p,
+            "cpu": "X",
+            "cpu_count": 2,
+            "device_kind": "cpu" if p == "cpu" else "H100",
+            "n_objects": 20,
+            "rule": rule,
+            "batch": b,
+            "chunk": None,
+            "graphs_per_s": 1000.0 * b,
+        }
+        for p in ("cpu", "gpu")
+        for rule in ("vfh", "swept")
+        for b in (1, 256, 4096)
+    ]
+    (tmp_path / "results_x.jsonl").write_text("\n".join(json.dumps(r) for r in rows) + "\n")
+    got = R.bench_rows(tmp_path)
+    assert len(got) == len(rows)
+    png = tmp_path / "t.png"
+    assert R.plot_tgraph_throughput(got, png)
+    assert png.read_bytes()[:4] == b"\x89PNG" and png.stat().st_size < 300_000
