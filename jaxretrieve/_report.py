@@ -2083,28 +2083,46 @@ def _json_default(o):
 
 
 def _optimality(oracle, config: ReportConfig, index: CellIndex, log) -> tuple[list[dict], str]:
-    """Exact minima of the first scenes of each N and every task-level cell's gap."""
+    """Exact minima of the first scenes of each N, per hand size, and every cell's gap (the
+    TAMP instance k is scene k of (seed, N), so TAMP cells are compared too)."""
     from ._scene import sample_scenes
 
-    minima = {}
     k = config.optimal_instances
-    for n in config.n_objects:
-        log(f"reproduce: exact minima, N={n}, {k} scenes")
-        scenes = sample_scenes(config.seed, k, n)
-        minima[n] = _minimum_relocated(oracle, scenes, config.optimal_max_removals)
-    cells = [c for c in index.cells if c.setting.startswith("task")]
+    hands: dict[tuple[float, float], list[Cell]] = {}
+    for c in index.cells:
+        s = SETTINGS[c.setting]
+        hands.setdefault((s.robot_size, s.safety_margin), []).append(c)
+    gaps = []
+    for (r_r, r_s), cells in hands.items():
+        minima = {}
+        for n in sorted({c.n_objects for c in cells}):
+            log(f"reproduce: exact minima, N={n}, r_r={r_r}, {k} scenes")
+            scenes = sample_scenes(config.seed, k, n)
+            minima[n] = _minimum_relocated(oracle, scenes, config.optimal_max_removals, r_r, r_s)
+        gaps += optimality_gap(cells, minima, k)
     note = (
-        f"Exact minimum #relocated (target included) from the flood-fill oracle, first {k} "
-        f"scenes of each N, removal sets up to {config.optimal_max_removals} obstacles "
-        "(scenes above the limit are left out); `below the minimum` counts runs that "
-        "relocated fewer objects than the planar minimum (possible with the `vfh` cone "
-        "rule, which is not a planar path test)."
+        "Exact minimum #relocated (target included) from the planar oracle "
+        f"(`min_relocations`), first {k} scenes of each N (TAMP: its instances), with the "
+        f"setting's hand size, removal sets up to {config.optimal_max_removals} obstacles "
+        "(scenes above the limit are left out). `below the minimum` counts successful runs "
+        "that relocated fewer objects than the planar minimum: possible with the `vfh` edge "
+        "rule, whose cone test is not a planar path of the hand-with-object disk."
     )
-    return optimality_gap(cells, minima, k), note
+    return gaps, note
 
 
-def _minimum_relocated(oracle, scenes, max_removals: int) -> np.ndarray:
+def _minimum_relocated(
+    oracle, scenes, max_removals: int, robot_size: float, safety_margin: float
+) -> np.ndarray:
     """(B,) minimum #relocated (obstacles + the target), -1 above `max_removals`."""
-    res = oracle(scenes, max_removals=max_removals)
+    import jaxretrieve
+
+    kw = {}
+    planar = getattr(jaxretrieve, "PlanarSettings", None)
+    if planar is not None:
+        kw["settings"] = planar(robot_size=robot_size, safety_margin=safety_margin)
+    elif (robot_size, safety_margin) != (0.035, 0.002):
+        return np.full(scenes.batch_size, -1, np.int64)
+    res = oracle(scenes, max_removals=max_removals, **kw)
     m = np.asarray(getattr(res, "min_removals", res))
     return np.where(m >= 0, m + 1, -1)

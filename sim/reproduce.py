@@ -11,21 +11,106 @@ Registered as a CLI plugin (`add_reproduce_command`); also `python -m sim.reprod
 from __future__ import annotations
 
 import argparse
+import contextlib
 import dataclasses
+import io
+import json
 import shlex
+import statistics
 import sys
+import tempfile
+import time
 from collections.abc import Callable, Sequence
+from pathlib import Path
 
-__all__ = ["add_reproduce_command", "main", "run", "table3_from_sim"]
+__all__ = ["add_reproduce_command", "main", "run", "table3_from_sim", "table3_rows"]
+
+
+SIMULATE_FORMAT = "jaxretrieve.simulate/1"
+
+# Where the `simulate` command of sim/ may live (issue 10: `add_simulate_command(subparsers)`,
+# the same plugin contract as this module's); the first that imports is used.
+_SIMULATE_MODULES = ("sim.simulate_cli", "sim.simulate", "sim.cli", "sim._simulate", "sim")
+
+
+def _simulate_plugin():
+    import importlib
+
+    for name in _SIMULATE_MODULES:
+        try:
+            mod = importlib.import_module(name)
+        except ImportError:
+            continue
+        fn = getattr(mod, "add_simulate_command", None)
+        if fn is not None:
+            return fn
+    return None
+
+
+def _sd(xs: list[float]) -> float | None:
+    return statistics.stdev(xs) if len(xs) > 1 else None
+
+
+def table3_rows(payload: dict) -> list[dict]:
+    """Table III rows of a `jaxretrieve.simulate/1` payload, with sd and success counts taken
+    from its per-instance runs where the rows have none.
+
+    Raises:
+        ValueError: not a `jaxretrieve.simulate/1` payload.
+    """
+    if not isinstance(payload, dict) or payload.get("format") != SIMULATE_FORMAT:
+        raise ValueError(f"Table III: expected a {SIMULATE_FORMAT} payload")
+    rows = [dict(r) for r in payload.get("rows", [])]
+    runs = payload.get("runs") or []
+    for r in rows:
+        mine = [x for x in runs if isinstance(x, dict) and x.get("planner") == r["planner"]]
+        ok = [x for x in mine if x.get("executed_success", x.get("success"))]
+        if "sd_relocated" not in r:
+            r["sd_relocated"] = _sd([x["n_relocated"] for x in ok if "n_relocated" in x])
+        if "sd_total_time_s" not in r:
+            r["sd_total_time_s"] = _sd([x["total_time_s"] for x in ok if "total_time_s" in x])
+        if "successes" not in r:
+            r["successes"] = round(r["executed_success_rate"] * r["instances"])
+    return rows
 
 
 def table3_from_sim(config, log: Callable[[str], None]) -> tuple[list[dict] | None, str]:
-    """Table III rows (`jaxretrieve.simulate/1`) from the MJX executor, or (None, why)."""
-    try:
-        from . import _table3  # noqa: F401  (the executor's entry point, once it exists)
-    except ImportError:
-        return None, "the MJX executor (sim/, issue 10) is not in this build"
-    return _table3.run(config, log)
+    """Table III: runs sim/'s `simulate` command (Case I, N = 20, `config.sim_instances`
+    instances, the three planners, `config.seed`) and reads its `--json` rows; (None, why)
+    when this build has no executor."""
+    add = _simulate_plugin()
+    if add is None:
+        return None, "the `simulate` command of sim/ (issue 10) is not in this build"
+    parser = argparse.ArgumentParser(prog="simulate")
+    add(parser.add_subparsers(dest="command"))
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "simulate.json"
+        argv = [
+            "simulate",
+            "--n-objects",
+            "20",
+            "--instances",
+            str(config.sim_instances),
+            "--case",
+            "I",
+            "--seed",
+            str(config.seed),
+            "--json",
+            str(path),
+        ]
+        args = parser.parse_args(argv)
+        t0 = time.perf_counter()
+        with contextlib.redirect_stdout(io.StringIO()) as printed:
+            rc = args.run(args)
+        if rc not in (0, None) or not path.exists():
+            return None, f"`jaxretrieve {' '.join(argv[:-2])}` failed (exit {rc})"
+        rows = table3_rows(json.loads(path.read_text()))
+    log(printed.getvalue().rstrip())
+    note = (
+        f"`jaxretrieve {' '.join(argv[:-2])}` (MJX execution of the OMPL plans; "
+        f"{time.perf_counter() - t0:.0f} s): total time = planning + simulated execution."
+    )
+    return rows, note
 
 
 def run(args: argparse.Namespace) -> int:
