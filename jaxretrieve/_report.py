@@ -1193,6 +1193,16 @@ def _series_key(c: Cell) -> str:
     return c.planner if c.replan == "always" else f"{c.planner}/{c.replan}"
 
 
+def _display(name: str) -> str:
+    """Proposed, Distance, VFH+, or e.g. "Proposed (on_change)"."""
+    planner, _, replan = name.partition("/")
+    return PLANNER_NAMES.get(planner, planner) + (f" ({replan})" if replan else "")
+
+
+def _order(c: Cell) -> tuple:
+    return (c.n_objects, PLANNERS.index(c.planner), c.replan != "always")
+
+
 def plot_vs_n(cells: Sequence[Cell], settings: dict[str, str], what: str, path: Path) -> None:
     """#relocated (what="rel", mean and 95% CI over successes) or success rate (what="succ",
     Wilson 95% CI) vs N per planner and case, ours per setting beside the paper's."""
@@ -1233,7 +1243,7 @@ def plot_vs_n(cells: Sequence[Cell], settings: dict[str, str], what: str, path: 
                         marker="o",
                         ms=3,
                         capsize=2,
-                        label=f"{PLANNER_NAMES.get(name, name)} - {label}",
+                        label=f"{_display(name)} - {label}",
                     )
         for planner in PLANNERS:
             pts = sorted((n, v) for (c, p, n), v in table.items() if c == case and p == planner)
@@ -1297,9 +1307,7 @@ def plot_planning_time(cells: Sequence[Cell], setting: str, path: Path) -> bool:
         return False
     fig, axes = plt.subplots(1, 3, figsize=(13, 4), sharey=True)
     for ax, case in zip(axes, ("I", "II", "III"), strict=True):
-        cs = sorted(
-            (c for c in tamp if c.case == case), key=lambda c: (c.n_objects, _series_key(c))
-        )
+        cs = sorted((c for c in tamp if c.case == case), key=_order)
         data, pos, cols, ticks = [], [], [], []
         for i, c in enumerate(cs):
             data.append(np.maximum(c.time_s, 1e-3))
@@ -1319,6 +1327,9 @@ def plot_planning_time(cells: Sequence[Cell], setting: str, path: Path) -> bool:
                 patch.set_alpha(0.5)
             ax.set_xticks(pos)
             ax.set_xticklabels(ticks, fontsize=6, rotation=90)
+        else:
+            ax.text(0.5, 0.5, "not run", ha="center", va="center", transform=ax.transAxes)
+            ax.set_xticks([])
         ax.set_yscale("log")
         ax.set_title(f"Case {case}")
         ax.grid(alpha=0.3, axis="y")
@@ -1418,7 +1429,7 @@ def plot_optimality_gap(gaps: Sequence[dict], path: Path) -> bool:
             width,
             color=COLORS.get(name, "grey"),
             alpha=0.5 if key[0] != "task" else 1.0,
-            label=f"{PLANNER_NAMES.get(name, name)} ({key[0]})",
+            label=f"{_display(name)} ({key[0]})",
         )
     ax.set_xticks(np.arange(len(ns)) + 0.4 - width / 2)
     ax.set_xticklabels([f"N = {n}" for n in ns])
@@ -1653,7 +1664,7 @@ def failure_table(index: CellIndex) -> str:
         failed = inst - sum(c.successes for c in cs)
         kinds = [sum(c.failures.get(k, 0) for c in cs) for k in FAILURE_KINDS]
         lines.append(
-            f"| {setting} | {case} | {PLANNER_NAMES.get(name, name)} | {inst} | "
+            f"| {setting} | {case} | {_display(name)} | {inst} | "
             f"{failed} | " + " | ".join(str(k) for k in kinds) + " |"
         )
     return "\n".join(lines)
@@ -1668,7 +1679,7 @@ def gap_table(gaps: Sequence[dict]) -> str:
     for g in gaps:
         name = g["planner"] if g["replan"] == "always" else f"{g['planner']}/{g['replan']}"
         lines.append(
-            f"| {g['setting']} | {g['case']} | {PLANNER_NAMES.get(name, name)} | "
+            f"| {g['setting']} | {g['case']} | {_display(name)} | "
             f"{g['n_objects']} | {g['compared']} | {g['mean_extra']:.3f} | "
             f"{100 * g['pct_optimal']:.1f}% | {g['below_minimum']} |"
         )
