@@ -958,6 +958,14 @@ def format_table3(rows: list[dict] | None) -> str:
             v = None if r is None else r.get(field)
             vals.append("-" if v is None else fmt.format(v))
         extra.append(f"| {label} (ours only) | " + " | ".join(vals) + " |")
+    fails = []
+    for p in planners:
+        r = _t3_row(rows, p)
+        f = (r or {}).get("failures") or {}
+        fails.append(", ".join(f"{k}: {v}" for k, v in sorted(f.items())) or ("-" if r else ""))
+    extra.append(
+        "| Execution failures of planned successes (ours only) | " + " | ".join(fails) + " |"
+    )
     return "\n".join(lines + extra)
 
 

@@ -28,23 +28,14 @@ __all__ = ["add_reproduce_command", "main", "run", "table3_from_sim", "table3_ro
 
 SIMULATE_FORMAT = "jaxretrieve.simulate/1"
 
-# Where the `simulate` command of sim/ may live (issue 10: `add_simulate_command(subparsers)`,
-# the same plugin contract as this module's); the first that imports is used.
-_SIMULATE_MODULES = ("sim.simulate_cli", "sim.simulate", "sim.cli", "sim._simulate", "sim")
-
 
 def _simulate_plugin():
-    import importlib
-
-    for name in _SIMULATE_MODULES:
-        try:
-            mod = importlib.import_module(name)
-        except ImportError:
-            continue
-        fn = getattr(mod, "add_simulate_command", None)
-        if fn is not None:
-            return fn
-    return None
+    """`sim.cli.add_commands` (adds `simulate`), or None when this build has no executor."""
+    try:
+        from .cli import add_commands
+    except ImportError:
+        return None
+    return add_commands
 
 
 def _sd(xs: list[float]) -> float | None:
@@ -85,30 +76,26 @@ def table3_from_sim(config, log: Callable[[str], None]) -> tuple[list[dict] | No
     add(parser.add_subparsers(dest="command"))
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "simulate.json"
-        argv = [
-            "simulate",
-            "--n-objects",
-            "20",
-            "--instances",
-            str(config.sim_instances),
-            "--case",
-            "I",
-            "--seed",
-            str(config.seed),
-            "--json",
-            str(path),
-        ]
+        cmd = (
+            f"simulate --n-objects 20 --instances {config.sim_instances} --case I "
+            f"--seed {config.seed} --workers {config.workers} --quiet"
+        )
+        argv = cmd.split() + ["--json", str(path)]
         args = parser.parse_args(argv)
         t0 = time.perf_counter()
         with contextlib.redirect_stdout(io.StringIO()) as printed:
             rc = args.run(args)
         if rc not in (0, None) or not path.exists():
-            return None, f"`jaxretrieve {' '.join(argv[:-2])}` failed (exit {rc})"
-        rows = table3_rows(json.loads(path.read_text()))
+            return None, f"`jaxretrieve {cmd}` failed (exit {rc})"
+        payload = json.loads(path.read_text())
+        rows = table3_rows(payload)
     log(printed.getvalue().rstrip())
+    engine = (payload.get("parameters") or {}).get("engine", "?")
     note = (
-        f"`jaxretrieve {' '.join(argv[:-2])}` (MJX execution of the OMPL plans; "
-        f"{time.perf_counter() - t0:.0f} s): total time = planning + simulated execution."
+        f"From `jaxretrieve {cmd}` ({time.perf_counter() - t0:.0f} s): every instance planned "
+        f"with OMPL motion, then executed in MuJoCo (engine `{engine}`); total time = planning "
+        "wall time on this CPU + simulated execution time; success = target carried out in "
+        "the simulation (planned success in its own row)."
     )
     return rows, note
 

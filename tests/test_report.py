@@ -350,3 +350,25 @@ def test_throughput_plot_from_bench_rows(tmp_path):
     png = tmp_path / "t.png"
     assert R.plot_tgraph_throughput(got, png)
     assert png.read_bytes()[:4] == b"\x89PNG" and png.stat().st_size < 300_000
+
+
+@pytest.mark.slow
+def test_run_report_end_to_end_task_level(tmp_path):
+    """A tiny task-level report: files, tables, claims and figures are written together."""
+    cfg = R.ReportConfig(quick=True, n_objects=(12,), task_instances=16, settings=("task",))
+    out = R.run_report(cfg, tmp_path / "rep", argv="test", log=lambda s: None)
+    names = sorted(os.listdir(out))
+    assert {"README.md", "results.json", "relocated_vs_n.png", "success_vs_n.png"} <= set(names)
+    doc = json.loads((out / "results.json").read_text())
+    assert doc["format"] == R.REPORT_FORMAT and doc["config"]["task_instances"] == 16
+    text = (out / "README.md").read_text()
+    assert "QUICK RUN" in text and "## Claims" in text and "## Table I" in text
+    cells = {(c["case"], c["planner"], c["replan"]) for c in doc["cells"]}
+    assert ("III", "proposed", "on_change") in cells and ("III", "vfh", "always") not in cells
+    # The same seed gives the same cells (timings aside).
+    again = R.run_report(cfg, tmp_path / "rep2", argv="test", log=lambda s: None)
+    doc2 = json.loads((again / "results.json").read_text())
+    strip = [{k: v for k, v in c.items() if k != "wall_s"} for c in doc["cells"]]
+    assert strip == [{k: v for k, v in c.items() if k != "wall_s"} for c in doc2["cells"]]
+    for png in out.glob("*.png"):
+        assert png.stat().st_size < 300_000
