@@ -60,8 +60,8 @@ def table3_rows(payload: dict) -> list[dict]:
             r["sd_relocated"] = _sd([x["n_relocated"] for x in ok if "n_relocated" in x])
         if "sd_total_time_s" not in r:
             r["sd_total_time_s"] = _sd([x["total_time_s"] for x in ok if "total_time_s" in x])
-        if "successes" not in r:
-            r["successes"] = round(r["executed_success_rate"] * r["instances"])
+        if "successes" not in r:  # the means are over the planned successes
+            r["successes"] = round(r["planned_success_rate"] * r["instances"])
     return rows
 
 
