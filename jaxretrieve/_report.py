@@ -986,18 +986,18 @@ def _cells_of(case: str) -> list[tuple[str, str]]:
 
 def planar_oracle_available() -> bool:
     """True when the planner library offers the planar task-level oracle (issue 13, item 2)."""
-    from ._planners import PlannerSettings
+    import jaxretrieve as jr
 
-    return "oracle" in {f.name for f in dataclasses.fields(PlannerSettings)}
+    return "oracle" in {f.name for f in dataclasses.fields(jr.PlannerSettings)}
 
 
 def _settings_for(setting: Setting, case: str, planner: str, replan: str):
-    from ._planners import PlannerSettings
+    import jaxretrieve as jr
 
     kw = {}
     if setting.oracle != "always":
         kw["oracle"] = setting.oracle
-    return PlannerSettings(
+    return jr.PlannerSettings(
         planner=planner,
         case=case,
         replan=replan,
@@ -1017,23 +1017,21 @@ def run_task_level(
     log: Callable[[str], None] = lambda s: None,
 ) -> list[Cell]:
     """Task-level cells of one setting (batched `plan_batch`), per-instance results kept."""
-    from ._batched import plan_batch
-    from ._perception import initial_known
-    from ._scene import sample_scenes
+    import jaxretrieve as jr
 
     cells = []
     for n in n_objects:
-        scenes = sample_scenes(seed, instances, n)
+        scenes = jr.sample_scenes(seed, instances, n)
         target = np.asarray(scenes.target)
         rows = np.arange(instances)
-        known3 = np.asarray(initial_known(scenes, "III"))[rows, target]
+        known3 = np.asarray(jr.initial_known(scenes, "III"))[rows, target]
         for case in cases:
             for planner, replan in _cells_of(case):
                 s = _settings_for(setting, case, planner, replan)
                 t0 = time.perf_counter()
                 k, ok, rev = [], [], []
                 for lo in range(0, instances, batch_size):
-                    res = plan_batch(scenes[lo : lo + batch_size], s)
+                    res = jr.plan_batch(scenes[lo : lo + batch_size], s)
                     k.append(np.asarray(res.n_executed))
                     ok.append(np.asarray(res.success))
                     rev.append(np.asarray(res.revealed_at))
@@ -1069,10 +1067,10 @@ def run_tamp(
     log: Callable[[str], None] = lambda s: None,
 ) -> tuple[list[Cell], list[dict]]:
     """TAMP cells of one setting (OMPL RRTConnect motion; `jaxretrieve.motion`)."""
-    from ._planners import PlannerSettings
-    from .motion import run_tamp_experiment
+    import jaxretrieve as jr
+    from jaxretrieve.motion import run_tamp_experiment
 
-    base = PlannerSettings(robot_size=setting.robot_size, safety_margin=setting.safety_margin)
+    base = jr.PlannerSettings(robot_size=setting.robot_size, safety_margin=setting.safety_margin)
     t0 = time.perf_counter()
 
     def progress(done, total):
@@ -2104,7 +2102,7 @@ def _json_default(o):
 def _optimality(oracle, config: ReportConfig, index: CellIndex, log) -> tuple[list[dict], str]:
     """Exact minima of the first scenes of each N, per hand size, and every cell's gap (the
     TAMP instance k is scene k of (seed, N), so TAMP cells are compared too)."""
-    from ._scene import sample_scenes
+    import jaxretrieve as jr
 
     k = config.optimal_instances
     hands: dict[tuple[float, float], list[Cell]] = {}
@@ -2116,7 +2114,7 @@ def _optimality(oracle, config: ReportConfig, index: CellIndex, log) -> tuple[li
         minima = {}
         for n in sorted({c.n_objects for c in cells}):
             log(f"reproduce: exact minima, N={n}, r_r={r_r}, {k} scenes")
-            scenes = sample_scenes(config.seed, k, n)
+            scenes = jr.sample_scenes(config.seed, k, n)
             minima[n] = _minimum_relocated(oracle, scenes, config.optimal_max_removals, r_r, r_s)
         gaps += optimality_gap(cells, minima, k)
     note = (
