@@ -1561,6 +1561,11 @@ def machine_info() -> dict:
             )
         },
     }
+    info["environment"] = {
+        k: os.environ[k]
+        for k in ("JAX_COMPILATION_CACHE_DIR", "JAX_PLATFORMS", "XLA_FLAGS", "OMP_NUM_THREADS")
+        if k in os.environ
+    }
     try:
         import jax
 
@@ -1802,6 +1807,12 @@ def build_markdown(doc: dict, index: CellIndex, evaluated, columns, gaps, figure
         + ", ".join(f"{k} {v}" for k, v in m["versions"].items() if v)
         + f"; code at {m.get('git_commit')}."
     )
+    if m.get("environment"):
+        L.append(
+            "- Environment: "
+            + ", ".join(f"`{k}={v}`" for k, v in m["environment"].items())
+            + " (a compilation cache changes no result, only start-up time)."
+        )
     L.append(
         f"- Seed {cfg['seed']}: scene k of (seed, N) is the same in every cell (paired "
         "cells); TAMP instance k uses the motion seed `instance_seed(seed, N, k)`; "
