@@ -1747,6 +1747,28 @@ def _findings(index: CellIndex, counts: dict, table3: list[dict] | None, evaluat
             out.append(
                 f"Proposed planner (Alg. 3 as written), {SETTINGS[key].label}: failures are {desc}."
             )
+    for key in ("ompl", "ompl_r05"):
+        parts = []
+        for p in PLANNERS:
+            cs = [
+                c
+                for c in index.cells
+                if c.setting == key
+                and c.planner == p
+                and c.replan == "always"
+                and c.n_actions is not None
+            ]
+            if not cs:
+                continue
+            attempts = int(sum(c.n_actions.sum() for c in cs))
+            failed = attempts - int(sum(c.n_relocated.sum() for c in cs))
+            parts.append(f"{PLANNER_NAMES[p]} {failed} of {attempts}")
+        if parts:
+            out.append(
+                f"{SETTINGS[key].label}: pick attempts whose motion planning failed "
+                f"(all cases and N): {', '.join(parts)}. Only these trigger the "
+                "baselines' widening and the proposed planner's edge removal."
+            )
     a, b = index.get("task", "I", "proposed", 20), index.get("task_r05", "I", "proposed", 20)
     if a is not None and b is not None:
         out.append(

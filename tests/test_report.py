@@ -372,3 +372,26 @@ def test_run_report_end_to_end_task_level(tmp_path):
     assert strip == [{k: v for k, v in c.items() if k != "wall_s"} for c in doc2["cells"]]
     for png in out.glob("*.png"):
         assert png.stat().st_size < 300_000
+
+
+def test_table3_rows_from_simulate_payload():
+    from sim.reproduce import table3_rows
+
+    runs = [
+        {"planner": "proposed", "executed_success": True, "n_relocated": k, "total_time_s": t}
+        for k, t in ((2, 10.0), (4, 20.0))
+    ]
+    row = {
+        "planner": "proposed",
+        "case": "I",
+        "n_objects": 20,
+        "instances": 2,
+        "planned_success_rate": 1.0,
+        "executed_success_rate": 0.5,
+    }
+    got = table3_rows({"format": "jaxretrieve.simulate/1", "rows": [row], "runs": runs})[0]
+    assert got["sd_relocated"] == pytest.approx(math.sqrt(2.0))
+    assert got["sd_total_time_s"] == pytest.approx(math.sqrt(50.0))
+    assert got["successes"] == 2
+    with pytest.raises(ValueError, match="simulate/1"):
+        table3_rows({"format": "other", "rows": []})
