@@ -55,7 +55,7 @@ def table3_rows(payload: dict) -> list[dict]:
     runs = payload.get("runs") or []
     for r in rows:
         mine = [x for x in runs if isinstance(x, dict) and x.get("planner") == r["planner"]]
-        ok = [x for x in mine if x.get("executed_success", x.get("success"))]
+        ok = [x for x in mine if x.get("planned_success", x.get("success"))]
         if "sd_relocated" not in r:
             r["sd_relocated"] = _sd([x["n_relocated"] for x in ok if "n_relocated" in x])
         if "sd_total_time_s" not in r:

@@ -378,7 +378,7 @@ def test_table3_rows_from_simulate_payload():
     from sim.reproduce import table3_rows
 
     runs = [
-        {"planner": "proposed", "executed_success": True, "n_relocated": k, "total_time_s": t}
+        {"planner": "proposed", "planned_success": True, "n_relocated": k, "total_time_s": t}
         for k, t in ((2, 10.0), (4, 20.0))
     ]
     row = {
