@@ -89,7 +89,11 @@ Z95 = 1.959963984540054
 
 
 def _paper_tables():
-    from ._experiment import PAPER_TABLE, PAPER_TIMES
+    """The paper's Tables I-II (#relocated, success) and their time columns."""
+    try:
+        from jaxretrieve.experiments import PAPER_TABLE, PAPER_TIMES
+    except ImportError:
+        from ._experiment import PAPER_TABLE, PAPER_TIMES
 
     return PAPER_TABLE, PAPER_TIMES
 
@@ -991,19 +995,25 @@ def planar_oracle_available() -> bool:
     return "oracle" in {f.name for f in dataclasses.fields(jr.PlannerSettings)}
 
 
-def _settings_for(setting: Setting, case: str, planner: str, replan: str):
+def planner_settings(robot_size: float, safety_margin: float, **kw):
+    """`PlannerSettings` with the T-graph's r_r and r_s (nested `tgraph` settings when the
+    library nests them, flat fields otherwise)."""
     import jaxretrieve as jr
 
+    fields = {f.name for f in dataclasses.fields(jr.PlannerSettings)}
+    if "tgraph" in fields:
+        kw["tgraph"] = jr.TGraphSettings(robot_size=robot_size, safety_margin=safety_margin)
+    else:
+        kw.update(robot_size=robot_size, safety_margin=safety_margin)
+    return jr.PlannerSettings(**kw)
+
+
+def _settings_for(setting: Setting, case: str, planner: str, replan: str):
     kw = {}
     if setting.oracle != "always":
         kw["oracle"] = setting.oracle
-    return jr.PlannerSettings(
-        planner=planner,
-        case=case,
-        replan=replan,
-        robot_size=setting.robot_size,
-        safety_margin=setting.safety_margin,
-        **kw,
+    return planner_settings(
+        setting.robot_size, setting.safety_margin, planner=planner, case=case, replan=replan, **kw
     )
 
 
@@ -1067,10 +1077,12 @@ def run_tamp(
     log: Callable[[str], None] = lambda s: None,
 ) -> tuple[list[Cell], list[dict]]:
     """TAMP cells of one setting (OMPL RRTConnect motion; `jaxretrieve.motion`)."""
-    import jaxretrieve as jr
-    from jaxretrieve.motion import run_tamp_experiment
+    try:  # the experiments layer (after the layer change), else the motion layer
+        from jaxretrieve.experiments import run_tamp_experiment
+    except ImportError:
+        from jaxretrieve.motion import run_tamp_experiment
 
-    base = jr.PlannerSettings(robot_size=setting.robot_size, safety_margin=setting.safety_margin)
+    base = planner_settings(setting.robot_size, setting.safety_margin)
     t0 = time.perf_counter()
 
     def progress(done, total):
@@ -1352,9 +1364,12 @@ def plot_planning_time(cells: Sequence[Cell], setting: str, path: Path) -> bool:
 
 
 def bench_rows(bench_dir: Path) -> list[dict]:
-    """The committed T-graph benchmark rows (`bench/results*.jsonl`, bench == "tgraph")."""
+    """The committed T-graph benchmark rows (`bench/results*.jsonl` or `bench/results/*.jsonl`,
+    bench == "tgraph")."""
     rows = []
-    for f in sorted(Path(bench_dir).glob("results*.jsonl")):
+    files = sorted(Path(bench_dir).glob("results*.jsonl"))
+    files += sorted(Path(bench_dir).glob("results/*.jsonl"))
+    for f in files:
         for line in f.read_text().splitlines():
             if not line.strip():
                 continue
