@@ -388,6 +388,7 @@ class ReportConfig:
         tamp_n_objects: N values of the TAMP runs.
         tamp_cases: cases of the TAMP runs (per setting key; missing: all).
         tamp_on_change: TAMP settings that also run the proposed planner with `on_change`.
+        task_on_change: the same for the task-level settings.
         sim_instances: Table III instances (the paper: 10).
         settings: keys of `SETTINGS` to run (unavailable ones are skipped and listed).
         workers: processes of the TAMP runs.
@@ -406,6 +407,7 @@ class ReportConfig:
         ("ompl_r05", ("I", "II")),
     )
     tamp_on_change: tuple[str, ...] = ("ompl",)
+    task_on_change: tuple[str, ...] = ("task", "task_planar")
     sim_instances: int = 10
     settings: tuple[str, ...] = ("task", "task_planar", "task_r05", "ompl", "ompl_r05")
     workers: int = 2
@@ -980,9 +982,9 @@ def format_table3(rows: list[dict] | None) -> str:
 PLANNERS = ("proposed", "distance", "vfh")
 
 
-def _cells_of(case: str) -> list[tuple[str, str]]:
+def _cells_of(case: str, on_change: bool = True) -> list[tuple[str, str]]:
     """(planner, replan) pairs of a case: the baselines need the target's pose (not Case III)."""
-    out = [("proposed", "always"), ("proposed", "on_change")]
+    out = [("proposed", "always")] + ([("proposed", "on_change")] if on_change else [])
     if case != "III":
         out += [("distance", "always"), ("vfh", "always")]
     return out
@@ -1024,6 +1026,7 @@ def run_task_level(
     seed: int,
     cases: Sequence[str] = ("I", "II", "III"),
     batch_size: int = 4096,
+    on_change: bool = True,
     log: Callable[[str], None] = lambda s: None,
 ) -> list[Cell]:
     """Task-level cells of one setting (batched `plan_batch`), per-instance results kept."""
@@ -1036,7 +1039,7 @@ def run_task_level(
         rows = np.arange(instances)
         known3 = np.asarray(jr.initial_known(scenes, "III"))[rows, target]
         for case in cases:
-            for planner, replan in _cells_of(case):
+            for planner, replan in _cells_of(case, on_change):
                 s = _settings_for(setting, case, planner, replan)
                 t0 = time.perf_counter()
                 k, ok, rev = [], [], []
@@ -2042,7 +2045,12 @@ def run_report(
         ts = time.perf_counter()
         if setting.motion == "task":
             cells += run_task_level(
-                setting, config.n_objects, config.task_instances, config.seed, log=log
+                setting,
+                config.n_objects,
+                config.task_instances,
+                config.seed,
+                on_change=key in config.task_on_change,
+                log=log,
             )
         else:
             try:
