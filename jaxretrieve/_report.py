@@ -1978,6 +1978,7 @@ def default_commands(cfg: ReportConfig, argv: str) -> list[str]:
             f"jaxretrieve experiment --task-level --n-objects {ns} --instances "
             f"{cfg.task_instances} --seed {cfg.seed} --robot-size 0.05 "
             "--safety-margin 0.005"
+            + ("" if "task_r05" in cfg.task_on_change else " --replan always")
         )
     for key in ("ompl", "ompl_r05"):
         if key in cfg.settings:
