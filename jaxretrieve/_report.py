@@ -75,7 +75,12 @@ PAPER_TABLE3: dict[str, tuple[float, float, float, float, float]] = {
     "vfh": (94.04, 29.56, 3.21, 0.60, 80),
 }
 
-PLANNER_NAMES = {"proposed": "Proposed", "distance": "Distance", "vfh": "VFH+"}
+PLANNER_NAMES = {
+    "proposed": "Proposed",
+    "distance": "Distance",
+    "vfh": "VFH+",
+    "rollout": "Rollout",
+}
 
 FAILURE_KINDS = ("T-graph dead end", "search dead end", "motion failure", "time limit", "other")
 """Where a failed run's failure comes from (`classify_failure`)."""
@@ -394,6 +399,10 @@ class ReportConfig:
         workers: processes of the TAMP runs.
         optimal_max_removals: limit of the exact-minimum oracle (when available).
         optimal_instances: scenes per N for the optimality gap (task level).
+        planar_n_objects, planar_instances, planar_cases: the planar-oracle setting (planned
+            scene by scene, `plan_scene` with `PlanarOracle`: slow).
+        rollout_instances: scenes per N of the rollout planner (task level, Case I), when the
+            library has it.
     """
 
     quick: bool = False
@@ -406,13 +415,17 @@ class ReportConfig:
         ("ompl", ("I", "II", "III")),
         ("ompl_r05", ("I", "II")),
     )
-    tamp_on_change: tuple[str, ...] = ("ompl",)
+    tamp_on_change: tuple[str, ...] = ()
     task_on_change: tuple[str, ...] = ("task", "task_planar")
     sim_instances: int = 10
     settings: tuple[str, ...] = ("task", "task_planar", "task_r05", "ompl", "ompl_r05")
     workers: int = 2
-    optimal_max_removals: int = 6
-    optimal_instances: int = 1000
+    optimal_max_removals: int = 4
+    optimal_instances: int = 48
+    planar_n_objects: tuple[int, ...] = (20,)
+    planar_instances: int = 50
+    planar_cases: tuple[str, ...] = ("I", "II")
+    rollout_instances: int = 500
 
     def cases_for(self, key: str) -> tuple[str, ...]:
         return dict(self.tamp_cases).get(key, ("I", "II", "III"))
@@ -430,8 +443,11 @@ QUICK = ReportConfig(
     sim_instances=1,
     settings=("task", "task_planar", "ompl"),
     workers=1,
-    optimal_instances=32,
-    optimal_max_removals=4,
+    optimal_instances=8,
+    optimal_max_removals=3,
+    planar_instances=4,
+    planar_cases=("I",),
+    rollout_instances=32,
 )
 
 
@@ -990,11 +1006,32 @@ def _cells_of(case: str, on_change: bool = True) -> list[tuple[str, str]]:
     return out
 
 
-def planar_oracle_available() -> bool:
-    """True when the planner library offers the planar task-level oracle (issue 13, item 2)."""
-    import jaxretrieve as jr
+def planar_oracle():
+    """(PlanarOracle, PlanarSettings) of the library (issue 13, item 2), or None."""
+    import importlib
 
-    return "oracle" in {f.name for f in dataclasses.fields(jr.PlannerSettings)}
+    for name in ("jaxretrieve", "jaxretrieve.planning", "jaxretrieve._optimal"):
+        try:
+            mod = importlib.import_module(name)
+        except ImportError:
+            continue
+        if hasattr(mod, "PlanarOracle") and hasattr(mod, "PlanarSettings"):
+            return mod.PlanarOracle, mod.PlanarSettings
+    return None
+
+
+def planar_oracle_available() -> bool:
+    """True when the planner library offers the planar task-level oracle."""
+    return planar_oracle() is not None
+
+
+def rollout_available() -> bool:
+    """True when the planner library has the rollout planner (issue 13, item 4)."""
+    try:
+        planner_settings(0.035, 0.002, planner="rollout")
+    except (ValueError, TypeError):
+        return False
+    return True
 
 
 def planner_settings(robot_size: float, safety_margin: float, **kw):
@@ -1011,11 +1048,8 @@ def planner_settings(robot_size: float, safety_margin: float, **kw):
 
 
 def _settings_for(setting: Setting, case: str, planner: str, replan: str):
-    kw = {}
-    if setting.oracle != "always":
-        kw["oracle"] = setting.oracle
     return planner_settings(
-        setting.robot_size, setting.safety_margin, planner=planner, case=case, replan=replan, **kw
+        setting.robot_size, setting.safety_margin, planner=planner, case=case, replan=replan
     )
 
 
@@ -1027,9 +1061,11 @@ def run_task_level(
     cases: Sequence[str] = ("I", "II", "III"),
     batch_size: int = 4096,
     on_change: bool = True,
+    rollout_instances: int = 0,
     log: Callable[[str], None] = lambda s: None,
 ) -> list[Cell]:
-    """Task-level cells of one setting (batched `plan_batch`), per-instance results kept."""
+    """Task-level cells of one setting (batched `plan_batch`), per-instance results kept; the
+    rollout planner (Case I, first `rollout_instances` scenes) when the library has it."""
     import jaxretrieve as jr
 
     cells = []
@@ -1039,19 +1075,23 @@ def run_task_level(
         rows = np.arange(instances)
         known3 = np.asarray(jr.initial_known(scenes, "III"))[rows, target]
         for case in cases:
-            for planner, replan in _cells_of(case, on_change):
+            pairs = _cells_of(case, on_change)
+            if rollout_instances and case == "I" and rollout_available():
+                pairs.append(("rollout", "always"))
+            for planner, replan in pairs:
                 s = _settings_for(setting, case, planner, replan)
                 t0 = time.perf_counter()
                 k, ok, rev = [], [], []
-                for lo in range(0, instances, batch_size):
-                    res = jr.plan_batch(scenes[lo : lo + batch_size], s)
+                count = min(instances, rollout_instances) if planner == "rollout" else instances
+                for lo in range(0, count, batch_size):
+                    res = jr.plan_batch(scenes[lo : min(lo + batch_size, count)], s)
                     k.append(np.asarray(res.n_executed))
                     ok.append(np.asarray(res.success))
                     rev.append(np.asarray(res.revealed_at))
                 k, ok, rev = np.concatenate(k), np.concatenate(ok), np.concatenate(rev)
                 wall = time.perf_counter() - t0
                 failures = dict.fromkeys(FAILURE_KINDS, 0)
-                if planner != "proposed":
+                if planner in ("distance", "vfh"):
                     failures["other"] = int((~ok).sum())
                 elif case == "III":
                     seen_target = known3 | (rev[rows, target] >= 0)
@@ -1061,6 +1101,61 @@ def run_task_level(
                     failures["T-graph dead end"] = int((~ok).sum())
                 cells.append(
                     Cell(setting.key, case, planner, replan, n, k, ok, failures, wall_s=wall)
+                )
+                log(
+                    f"  {setting.key}: case {case} {planner} ({replan}) N={n}: "
+                    f"{100 * ok.mean():.1f}% in {wall:.1f} s"
+                )
+    return cells
+
+
+def run_task_level_planar(
+    setting: Setting,
+    n_objects: Sequence[int],
+    instances: int,
+    seed: int,
+    cases: Sequence[str],
+    on_change: bool = True,
+    log: Callable[[str], None] = lambda s: None,
+) -> list[Cell]:
+    """Task-level cells with the planar accessibility oracle (`plan_scene` scene by scene: a
+    pick fails when the hand-with-object disk cannot reach the object), so the baselines'
+    widening and Alg. 3's edge removal act at task level; failure reasons are the runs'."""
+    import jaxretrieve as jr
+
+    oracle_cls, planar_settings = planar_oracle()
+    ps = planar_settings(robot_size=setting.robot_size, safety_margin=setting.safety_margin)
+    cells = []
+    for n in n_objects:
+        scenes = jr.sample_scenes(seed, instances, n)
+        for case in cases:
+            for planner, replan in _cells_of(case, on_change):
+                s = _settings_for(setting, case, planner, replan)
+                t0 = time.perf_counter()
+                runs = [jr.plan_scene(scenes[i], s, oracle_cls(ps)) for i in range(instances)]
+                wall = time.perf_counter() - t0
+                failures = dict.fromkeys(FAILURE_KINDS, 0)
+                for r in runs:
+                    if not r.success:
+                        failures[classify_failure(r.reason)] += 1
+                k = np.asarray([r.n_relocated for r in runs], np.int64)
+                ok = np.asarray([r.success for r in runs], bool)
+                actions = np.asarray(
+                    [sum(e.kind in ("removed", "failed") for e in r.events) for r in runs]
+                )
+                cells.append(
+                    Cell(
+                        setting.key,
+                        case,
+                        planner,
+                        replan,
+                        n,
+                        k,
+                        ok,
+                        failures,
+                        n_actions=actions,
+                        wall_s=wall,
+                    )
                 )
                 log(
                     f"  {setting.key}: case {case} {planner} ({replan}) N={n}: "
@@ -1148,9 +1243,16 @@ def run_tamp(
 
 def optimal_oracle():
     """The exact-minimum function of the library, or None when this build has none."""
-    import jaxretrieve
+    import importlib
 
-    return getattr(jaxretrieve, "min_relocations", None)
+    for name in ("jaxretrieve", "jaxretrieve.planning", "jaxretrieve._optimal"):
+        try:
+            fn = getattr(importlib.import_module(name), "min_relocations", None)
+        except ImportError:
+            continue
+        if fn is not None:
+            return fn
+    return None
 
 
 def optimality_gap(
@@ -1194,6 +1296,7 @@ def optimality_gap(
 # ---------------------------------------------------------------------------------------------
 
 COLORS = {
+    "rollout": "#ff7f0e",
     "proposed": "#1f77b4",
     "proposed/on_change": "#17becf",
     "distance": "#d62728",
@@ -1810,6 +1913,14 @@ def _findings(index: CellIndex, counts: dict, table3: list[dict] | None, evaluat
     return out
 
 
+def _table_ns(cfg: dict, key: str) -> tuple[int, ...]:
+    if SETTINGS[key].motion == "ompl":
+        return tuple(cfg["tamp_n_objects"])
+    if SETTINGS[key].oracle == "planar":
+        return tuple(cfg["planar_n_objects"])
+    return tuple(cfg["n_objects"])
+
+
 def build_markdown(doc: dict, index: CellIndex, evaluated, columns, gaps, figures) -> str:
     """The report's README.md."""
     cfg = doc["config"]
@@ -1903,21 +2014,20 @@ def build_markdown(doc: dict, index: CellIndex, evaluated, columns, gaps, figure
     L.append("## Table I: Cases I and II")
     L.append("")
     L.append("Each cell: ours, *the paper's*, and Δ = ours - paper (success in points). Mean (sd).")
-    ns = tuple(cfg["n_objects"])
     for key in ("ompl", "task", "task_planar", "task_r05", "ompl_r05"):
         if not index.has(key):
             continue
         L.append("")
         L.append(f"### {SETTINGS[key].label}")
         L.append("")
-        nk = tuple(cfg["tamp_n_objects"]) if SETTINGS[key].motion == "ompl" else ns
+        nk = _table_ns(cfg, key)
         L.append(format_table1(index.getter(key), nk, SETTINGS[key].motion == "ompl"))
     L.append("")
     L.append("## Table II: Case III (proposed)")
     for key in ("ompl", "task", "task_planar", "task_r05"):
         if not index.has(key) or not any(c.case == "III" and c.setting == key for c in index.cells):
             continue
-        nk = tuple(cfg["tamp_n_objects"]) if SETTINGS[key].motion == "ompl" else ns
+        nk = _table_ns(cfg, key)
         L.append("")
         L.append(f"### {SETTINGS[key].label}")
         L.append("")
@@ -2044,13 +2154,24 @@ def run_report(
             continue
         log(f"reproduce: {setting.label}")
         ts = time.perf_counter()
-        if setting.motion == "task":
+        if setting.oracle == "planar":
+            cells += run_task_level_planar(
+                setting,
+                config.planar_n_objects,
+                config.planar_instances,
+                config.seed,
+                config.planar_cases,
+                on_change=key in config.task_on_change,
+                log=log,
+            )
+        elif setting.motion == "task":
             cells += run_task_level(
                 setting,
                 config.n_objects,
                 config.task_instances,
                 config.seed,
                 on_change=key in config.task_on_change,
+                rollout_instances=config.rollout_instances if key == "task" else 0,
                 log=log,
             )
         else:
@@ -2189,10 +2310,10 @@ def _minimum_relocated(
     oracle, scenes, max_removals: int, robot_size: float, safety_margin: float
 ) -> np.ndarray:
     """(B,) minimum #relocated (obstacles + the target), -1 above `max_removals`."""
-    import jaxretrieve
+    import importlib
 
     kw = {}
-    planar = getattr(jaxretrieve, "PlanarSettings", None)
+    planar = getattr(importlib.import_module(oracle.__module__), "PlanarSettings", None)
     if planar is not None:
         kw["settings"] = planar(robot_size=robot_size, safety_margin=safety_margin)
     elif (robot_size, safety_margin) != (0.035, 0.002):
