@@ -2,8 +2,8 @@
 
 The report runs the paper's experiments (task level, OMPL motion, Table III's simulated
 execution) and writes DIR/README.md with the paper's Tables I-III beside ours, a claims table
-and plots (`jaxretrieve._report` has the tables, rules and plots; this module adds Table III,
-which needs the MJX executor of `sim/`, since `jaxretrieve/` never imports `sim/`).
+and plots. `jaxretrieve.experiments._report` has the tables, rules and plots; this module adds
+Table III, which needs the MuJoCo executor of `sim/` (`jaxretrieve/` never imports `sim/`).
 
 Registered as a CLI plugin (`add_reproduce_command`); also `python -m sim.reproduce ...`.
 """
@@ -102,7 +102,7 @@ def table3_from_sim(config, log: Callable[[str], None]) -> tuple[list[dict] | No
 
 def run(args: argparse.Namespace) -> int:
     """Runs the report; user errors raise ValueError (the CLI prints one line, exit 2)."""
-    from jaxretrieve._report import FULL, QUICK, check_out_dir, run_report
+    from jaxretrieve.experiments._report import FULL, QUICK, check_out_dir, run_report
 
     check_out_dir(args.out)
     config = QUICK if args.quick else FULL

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from jaxretrieve import PAPER_TABLE
-from jaxretrieve import _report as R
+from jaxretrieve.experiments import _report as R
 
 
 def _cell(case, planner, n, relocated, success, setting="task", replan="always", time_s=None):

@@ -36,6 +36,11 @@ from pathlib import Path
 
 import numpy as np
 
+from ..geometry import TGraphSettings
+from ..perception import initial_known
+from ..planning import PlannerSettings, plan_batch, plan_scene
+from ..scene import sample_scenes
+
 __all__ = [
     "FAILURE_KINDS",
     "FULL",
@@ -87,6 +92,10 @@ FAILURE_KINDS = ("T-graph dead end", "search dead end", "motion failure", "time 
 
 Z95 = 1.959963984540054
 
+_ORACLE_HOMES = ("jaxretrieve.planning", "jaxretrieve.geometry", "jaxretrieve")
+"""Where the exact-minimum and planar oracles of issue 13 (items 1-2) may live; the report
+uses them when the library has them and says so when it does not."""
+
 
 # ---------------------------------------------------------------------------------------------
 # Paper values
@@ -95,10 +104,7 @@ Z95 = 1.959963984540054
 
 def _paper_tables():
     """The paper's Tables I-II (#relocated, success) and their time columns."""
-    try:
-        from jaxretrieve.experiments import PAPER_TABLE, PAPER_TIMES
-    except ImportError:
-        from ._experiment import PAPER_TABLE, PAPER_TIMES
+    from ._task_level import PAPER_TABLE, PAPER_TIMES
 
     return PAPER_TABLE, PAPER_TIMES
 
@@ -361,19 +367,21 @@ class Setting:
     label: str
     motion: str = "task"
     oracle: str = "always"
-    robot_size: float = 0.035
-    safety_margin: float = 0.002
+    robot_size: float = TGraphSettings.robot_size
+    safety_margin: float = TGraphSettings.safety_margin
 
+
+_RR = TGraphSettings.robot_size  # the T-graph's default hand size (the authors' code)
 
 SETTINGS = {
-    "task": Setting("task", "task level, always feasible, r_r = 0.035"),
+    "task": Setting("task", f"task level, always feasible, r_r = {_RR}"),
     "task_planar": Setting(
-        "task_planar", "task level, planar oracle, r_r = 0.035", oracle="planar"
+        "task_planar", f"task level, planar oracle, r_r = {_RR}", oracle="planar"
     ),
     "task_r05": Setting(
         "task_r05", "task level, always feasible, r_r = 0.05", robot_size=0.05, safety_margin=0.005
     ),
-    "ompl": Setting("ompl", "OMPL motion, r_r = 0.035", motion="ompl"),
+    "ompl": Setting("ompl", f"OMPL motion, r_r = {_RR}", motion="ompl"),
     "ompl_r05": Setting(
         "ompl_r05", "OMPL motion, r_r = 0.05", motion="ompl", robot_size=0.05, safety_margin=0.005
     ),
@@ -1010,7 +1018,7 @@ def planar_oracle():
     """(PlanarOracle, PlanarSettings) of the library (issue 13, item 2), or None."""
     import importlib
 
-    for name in ("jaxretrieve", "jaxretrieve.planning", "jaxretrieve._optimal"):
+    for name in _ORACLE_HOMES:
         try:
             mod = importlib.import_module(name)
         except ImportError:
@@ -1028,23 +1036,16 @@ def planar_oracle_available() -> bool:
 def rollout_available() -> bool:
     """True when the planner library has the rollout planner (issue 13, item 4)."""
     try:
-        planner_settings(0.035, 0.002, planner="rollout")
+        planner_settings(TGraphSettings.robot_size, TGraphSettings.safety_margin, planner="rollout")
     except (ValueError, TypeError):
         return False
     return True
 
 
 def planner_settings(robot_size: float, safety_margin: float, **kw):
-    """`PlannerSettings` with the T-graph's r_r and r_s (nested `tgraph` settings when the
-    library nests them, flat fields otherwise)."""
-    import jaxretrieve as jr
-
-    fields = {f.name for f in dataclasses.fields(jr.PlannerSettings)}
-    if "tgraph" in fields:
-        kw["tgraph"] = jr.TGraphSettings(robot_size=robot_size, safety_margin=safety_margin)
-    else:
-        kw.update(robot_size=robot_size, safety_margin=safety_margin)
-    return jr.PlannerSettings(**kw)
+    """`PlannerSettings` with the T-graph's r_r and r_s (`TGraphSettings`)."""
+    kw["tgraph"] = TGraphSettings(robot_size=robot_size, safety_margin=safety_margin)
+    return PlannerSettings(**kw)
 
 
 def _settings_for(setting: Setting, case: str, planner: str, replan: str):
@@ -1066,14 +1067,12 @@ def run_task_level(
 ) -> list[Cell]:
     """Task-level cells of one setting (batched `plan_batch`), per-instance results kept; the
     rollout planner (Case I, first `rollout_instances` scenes) when the library has it."""
-    import jaxretrieve as jr
-
     cells = []
     for n in n_objects:
-        scenes = jr.sample_scenes(seed, instances, n)
+        scenes = sample_scenes(seed, instances, n)
         target = np.asarray(scenes.target)
         rows = np.arange(instances)
-        known3 = np.asarray(jr.initial_known(scenes, "III"))[rows, target]
+        known3 = np.asarray(initial_known(scenes, "III"))[rows, target]
         for case in cases:
             pairs = _cells_of(case, on_change)
             if rollout_instances and case == "I" and rollout_available():
@@ -1084,7 +1083,7 @@ def run_task_level(
                 k, ok, rev = [], [], []
                 count = min(instances, rollout_instances) if planner == "rollout" else instances
                 for lo in range(0, count, batch_size):
-                    res = jr.plan_batch(scenes[lo : min(lo + batch_size, count)], s)
+                    res = plan_batch(scenes[lo : min(lo + batch_size, count)], s)
                     k.append(np.asarray(res.n_executed))
                     ok.append(np.asarray(res.success))
                     rev.append(np.asarray(res.revealed_at))
@@ -1121,18 +1120,16 @@ def run_task_level_planar(
     """Task-level cells with the planar accessibility oracle (`plan_scene` scene by scene: a
     pick fails when the hand-with-object disk cannot reach the object), so the baselines'
     widening and Alg. 3's edge removal act at task level; failure reasons are the runs'."""
-    import jaxretrieve as jr
-
     oracle_cls, planar_settings = planar_oracle()
     ps = planar_settings(robot_size=setting.robot_size, safety_margin=setting.safety_margin)
     cells = []
     for n in n_objects:
-        scenes = jr.sample_scenes(seed, instances, n)
+        scenes = sample_scenes(seed, instances, n)
         for case in cases:
             for planner, replan in _cells_of(case, on_change):
                 s = _settings_for(setting, case, planner, replan)
                 t0 = time.perf_counter()
-                runs = [jr.plan_scene(scenes[i], s, oracle_cls(ps)) for i in range(instances)]
+                runs = [plan_scene(scenes[i], s, oracle_cls(ps)) for i in range(instances)]
                 wall = time.perf_counter() - t0
                 failures = dict.fromkeys(FAILURE_KINDS, 0)
                 for r in runs:
@@ -1175,10 +1172,7 @@ def run_tamp(
     log: Callable[[str], None] = lambda s: None,
 ) -> tuple[list[Cell], list[dict]]:
     """TAMP cells of one setting (OMPL RRTConnect motion; `jaxretrieve.motion`)."""
-    try:  # the experiments layer (after the layer change), else the motion layer
-        from jaxretrieve.experiments import run_tamp_experiment
-    except ImportError:
-        from jaxretrieve.motion import run_tamp_experiment
+    from ._tamp import run_tamp_experiment
 
     base = planner_settings(setting.robot_size, setting.safety_margin)
     t0 = time.perf_counter()
@@ -1245,7 +1239,7 @@ def optimal_oracle():
     """The exact-minimum function of the library, or None when this build has none."""
     import importlib
 
-    for name in ("jaxretrieve", "jaxretrieve.planning", "jaxretrieve._optimal"):
+    for name in _ORACLE_HOMES:
         try:
             fn = getattr(importlib.import_module(name), "min_relocations", None)
         except ImportError:
@@ -1521,7 +1515,7 @@ def plot_tgraph_throughput(rows: Sequence[dict], path: Path) -> bool:
     ax.set_yscale("log")
     ax.set_xlabel("batch size B (scenes per call)")
     ax.set_ylabel("T-graphs per second (N = 20)")
-    ax.set_title("T-graph throughput (committed bench/results*.jsonl)", fontsize=9)
+    ax.set_title("T-graph throughput (committed bench results)", fontsize=9)
     ax.grid(alpha=0.3, which="both")
     ax.legend(fontsize=7)
     fig.tight_layout()
@@ -1693,7 +1687,7 @@ def machine_info() -> dict:
         info["jax_devices"] = [f"{d.platform}:{d.device_kind}" for d in jax.devices()]
     except Exception:  # noqa: BLE001
         info["jax_devices"] = None
-    root = Path(__file__).resolve().parents[1]
+    root = Path(__file__).resolve().parents[2]
     try:
         commit = subprocess.run(
             ["git", "-C", str(root), "rev-parse", "--short", "HEAD"],
@@ -1894,7 +1888,7 @@ def _findings(index: CellIndex, counts: dict, table3: list[dict] | None, evaluat
     if a is not None and b is not None:
         out.append(
             f"Hand size: the proposed planner's Case I, N = 20 task-level success is "
-            f"{100 * a.successes / a.instances:.1f}% with r_r = 0.035 (the authors' code) "
+            f"{100 * a.successes / a.instances:.1f}% with r_r = {_RR} (the authors' code) "
             f"and {100 * b.successes / b.instances:.1f}% with r_r = 0.05, r_s = 0.005 "
             f"(the paper's text; paper: 90%)."
         )
@@ -2229,7 +2223,7 @@ def run_report(
     doc["commands"] = default_commands(config, argv)
     doc["load_end"] = list(os.getloadavg()) if hasattr(os, "getloadavg") else None
     bench = (
-        Path(bench_dir) if bench_dir is not None else Path(__file__).resolve().parents[1] / "bench"
+        Path(bench_dir) if bench_dir is not None else Path(__file__).resolve().parents[2] / "bench"
     )
 
     def write(tmp: Path) -> None:
@@ -2280,8 +2274,6 @@ def _json_default(o):
 def _optimality(oracle, config: ReportConfig, index: CellIndex, log) -> tuple[list[dict], str]:
     """Exact minima of the first scenes of each N, per hand size, and every cell's gap (the
     TAMP instance k is scene k of (seed, N), so TAMP cells are compared too)."""
-    import jaxretrieve as jr
-
     k = config.optimal_instances
     hands: dict[tuple[float, float], list[Cell]] = {}
     for c in index.cells:
@@ -2292,7 +2284,7 @@ def _optimality(oracle, config: ReportConfig, index: CellIndex, log) -> tuple[li
         minima = {}
         for n in sorted({c.n_objects for c in cells}):
             log(f"reproduce: exact minima, N={n}, r_r={r_r}, {k} scenes")
-            scenes = jr.sample_scenes(config.seed, k, n)
+            scenes = sample_scenes(config.seed, k, n)
             minima[n] = _minimum_relocated(oracle, scenes, config.optimal_max_removals, r_r, r_s)
         gaps += optimality_gap(cells, minima, k)
     note = (
@@ -2316,7 +2308,7 @@ def _minimum_relocated(
     planar = getattr(importlib.import_module(oracle.__module__), "PlanarSettings", None)
     if planar is not None:
         kw["settings"] = planar(robot_size=robot_size, safety_margin=safety_margin)
-    elif (robot_size, safety_margin) != (0.035, 0.002):
+    elif (robot_size, safety_margin) != (TGraphSettings.robot_size, TGraphSettings.safety_margin):
         return np.full(scenes.batch_size, -1, np.int64)
     res = oracle(scenes, max_removals=max_removals, **kw)
     m = np.asarray(getattr(res, "min_removals", res))
