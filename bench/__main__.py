@@ -11,6 +11,7 @@ def main() -> int:
         "scaling": "bench.scaling",
         "generate": "bench.generate",
         "motion": "bench.motion",
+        "sim": "bench.sim",
     }
     if len(sys.argv) < 2 or sys.argv[1] not in names:
         print(f"usage: python -m bench {{{','.join(names)}}} [options]  (-h for options)")
