@@ -36,6 +36,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .._util import require_extra
 from ..geometry import TGraphSettings
 from ..perception import initial_known
 from ..planning import PlannerSettings, plan_batch, plan_scene
@@ -1299,7 +1300,7 @@ COLORS = {
 
 
 def _pyplot():
-    import matplotlib
+    matplotlib = require_extra("matplotlib", "sim", what="the reproduction report's plots")
 
     matplotlib.use("Agg", force=True)
     import matplotlib.pyplot as plt
@@ -2125,6 +2126,7 @@ def run_report(
         The report folder.
     """
     out = check_out_dir(out)
+    _pyplot()  # the plots' extra, before anything runs
     if log is None:
 
         def log(s):
