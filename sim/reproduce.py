@@ -144,6 +144,8 @@ def add_reproduce_command(subparsers) -> None:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """`python -m sim.reproduce [--quick] --out DIR`."""
+    from jaxretrieve._util import MissingExtraError
+
     p = argparse.ArgumentParser(prog="python -m sim.reproduce")
     _add_arguments(p)
     args = p.parse_args(argv)
@@ -152,7 +154,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     )
     try:
         return run(args)
-    except (ValueError, OSError) as exc:
+    except (ValueError, OSError, MissingExtraError) as exc:
         print(f"reproduce: error: {str(exc).splitlines()[0]}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
