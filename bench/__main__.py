@@ -12,6 +12,7 @@ def main() -> int:
         "generate": "bench.generate",
         "motion": "bench.motion",
         "sim": "bench.sim",
+        "optimal": "bench.optimal",
     }
     if len(sys.argv) < 2 or sys.argv[1] not in names:
         print(f"usage: python -m bench {{{','.join(names)}}} [options]  (-h for options)")

@@ -16,9 +16,12 @@ from .datasets._dataset import load as load_dataset
 from .datasets._dataset import verify as verify_dataset
 from .experiments import EXPERIMENT_FORMAT as EXPERIMENT_FORMAT
 from .experiments import PAPER_TABLE as PAPER_TABLE
+from .experiments import optimality_gaps as optimality_gaps
 from .experiments import run_task_level_experiment as run_task_level_experiment
 from .geometry import EDGE_RULES as EDGE_RULES
+from .geometry import PlanarSettings as PlanarSettings
 from .geometry import TGraphSettings as TGraphSettings
+from .geometry import planar_reachable as planar_reachable
 from .geometry import resolve_tgraph_settings as resolve_tgraph_settings
 from .geometry import tgraph as tgraph
 from .geometry import tgraph_kernel as tgraph_kernel
@@ -31,10 +34,13 @@ from .perception import revealed_volume as revealed_volume
 from .perception import seen as seen
 from .perception import visibility as visibility
 from .planning import CASES as CASES
+from .planning import MIN_RELOCATIONS_FORMAT as MIN_RELOCATIONS_FORMAT
 from .planning import PLANNERS as PLANNERS
 from .planning import REPLAN_MODES as REPLAN_MODES
 from .planning import BatchPlanResult as BatchPlanResult
 from .planning import Event as Event
+from .planning import MinRelocResult as MinRelocResult
+from .planning import PlanarOracle as PlanarOracle
 from .planning import PlannerSettings as PlannerSettings
 from .planning import PlanResult as PlanResult
 from .planning import RelocPathResult as RelocPathResult
@@ -43,6 +49,7 @@ from .planning import always_feasible as always_feasible
 from .planning import batch_mesh as batch_mesh
 from .planning import batch_tgraph_settings as batch_tgraph_settings
 from .planning import default_slots as default_slots
+from .planning import min_relocations as min_relocations
 from .planning import plan_batch as plan_batch
 from .planning import plan_batch_sharded as plan_batch_sharded
 from .planning import plan_kernel_sharded as plan_kernel_sharded
@@ -66,6 +73,13 @@ from .scene import scene_to_json as scene_to_json
 from .scene import write_scenes as write_scenes
 
 __all__ = [
+    "PlanarSettings",
+    "planar_reachable",
+    "MIN_RELOCATIONS_FORMAT",
+    "MinRelocResult",
+    "PlanarOracle",
+    "min_relocations",
+    "optimality_gaps",
     "CASES",
     "DATASET_FORMAT",
     "EDGE_RULES",

@@ -2,6 +2,8 @@
 at task level (`run_task_level_experiment`, core) and with motion planning
 (`run_tamp_experiment`, `format_tamp_table`: need the 'motion' extra, imported on first use)."""
 
+from ._gaps import GAPS_FORMAT as GAPS_FORMAT
+from ._gaps import optimality_gaps as optimality_gaps
 from ._task_level import EXPERIMENT_FORMAT as EXPERIMENT_FORMAT
 from ._task_level import PAPER_TABLE as PAPER_TABLE
 from ._task_level import PAPER_TIMES as PAPER_TIMES
@@ -11,6 +13,8 @@ from ._task_level import run_task_level_experiment as run_task_level_experiment
 _TAMP_NAMES = ("TIMING_FIELDS", "format_tamp_table", "run_tamp_experiment")
 
 __all__ = [
+    "GAPS_FORMAT",
+    "optimality_gaps",
     "EXPERIMENT_FORMAT",
     "PAPER_TABLE",
     "PAPER_TIMES",

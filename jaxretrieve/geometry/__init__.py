@@ -3,6 +3,8 @@ primitive (`_cone.py`) and the batched T-graph kernels of both edge rules (`_tgr
 
 from ._cone import CONE_RAD as CONE_RAD
 from ._cone import N_DIRECTIONS as N_DIRECTIONS
+from ._planar import PlanarSettings as PlanarSettings
+from ._planar import planar_reachable as planar_reachable
 from ._tgraph import EDGE_RULES as EDGE_RULES
 from ._tgraph import TGraphSettings as TGraphSettings
 from ._tgraph import accessible_one as accessible_one
@@ -12,6 +14,8 @@ from ._tgraph import tgraph_kernel as tgraph_kernel
 from ._tgraph import tgraph_one as tgraph_one
 
 __all__ = [
+    "PlanarSettings",
+    "planar_reachable",
     "CONE_RAD",
     "EDGE_RULES",
     "N_DIRECTIONS",

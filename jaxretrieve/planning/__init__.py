@@ -7,6 +7,10 @@ from ._batched import batch_tgraph_settings as batch_tgraph_settings
 from ._batched import default_slots as default_slots
 from ._batched import plan_batch as plan_batch
 from ._kernels import vfh_half_width as vfh_half_width
+from ._optimal import MIN_RELOCATIONS_FORMAT as MIN_RELOCATIONS_FORMAT
+from ._optimal import MinRelocResult as MinRelocResult
+from ._optimal import PlanarOracle as PlanarOracle
+from ._optimal import min_relocations as min_relocations
 from ._planners import Event as Event
 from ._planners import PlanResult as PlanResult
 from ._planners import WorldState as WorldState
@@ -31,6 +35,10 @@ from ._sharding import tgraph_kernel_sharded as tgraph_kernel_sharded
 from ._sharding import tgraph_sharded as tgraph_sharded
 
 __all__ = [
+    "MIN_RELOCATIONS_FORMAT",
+    "MinRelocResult",
+    "PlanarOracle",
+    "min_relocations",
     "CASES",
     "PLANNERS",
     "REPLAN_MODES",

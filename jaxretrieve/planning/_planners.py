@@ -53,7 +53,8 @@ __all__ = [
 
 @dataclasses.dataclass(frozen=True)
 class Event:
-    """One planning event: kind in {"removed", "failed", "revealed", "replanned", "searched"}."""
+    """One planning event: kind in {"removed", "failed", "revealed", "replanned", "searched",
+    "fallback"} ("fallback": the object the no-dead-end fallback removed)."""
 
     kind: str
     objects: tuple[int, ...]
@@ -287,7 +288,20 @@ def _base_planner(run: _Run, initial: list[int] | None) -> PlanResult:
         initial = list(path)
     while True:
         if not path:
-            return run.result(False, initial, "no path to the target in the T-graph")
+            if run.settings.fallback != "motion":
+                return run.result(False, initial, "no path to the target in the T-graph")
+            o = _fallback_pick(run)
+            if o is None:
+                return run.result(
+                    False, initial, "no path to the target in the T-graph; fallback found no pick"
+                )
+            if o == run.target:
+                return run.result(True, initial)
+            run.sense()
+            cut[:] = False
+            _, path = run.graph_path(cut)
+            run.events.append(Event("replanned", tuple(path)))
+            continue
         if run.out_of_time():
             return run.result(False, initial, "time limit")
         o = path[0]
@@ -305,6 +319,72 @@ def _base_planner(run: _Run, initial: list[int] | None) -> PlanResult:
             cut[o] = True  # Alg. 3 line 11: drop the edge (v_R, v_o)
             _, path = run.graph_path(cut)
             run.events.append(Event("replanned", tuple(path)))
+
+
+def _fallback_pick(run: _Run) -> int | None:
+    """No dead ends: the planar-reachable objects of the model, each verified by the motion
+    oracle; removes the first that works (a "fallback" event) and returns it; None when none
+    works (or the time is up). Order: the target first, then by the score of a rollout (Alg. 3
+    run to completion after the removal, `_rollout.py`; dead ends last), then nearest to the
+    robot. (Nearest-first alone relocated many more objects with OMPL: docs/optimal.md.)"""
+    from ..geometry._planar import PlanarSettings, j_planar_reachable_one
+    from ._rollout import rollout_order
+
+    ps = PlanarSettings(run.settings.robot_size, run.settings.safety_margin)
+    model = run.model()
+    reach = np.asarray(j_planar_reachable_one(run.shelf, run.xy, run.radius, model, ps))
+    m = run.xy.shape[0]
+    if reach[run.target]:
+        order = [run.target]
+    else:
+        arrays = (run.shelf, run.robot, run.xy, run.radius)
+        ranked = rollout_order(
+            arrays, model, run.target, np.zeros(m, bool), run.tg, m, reach, keep_failed=True
+        )
+        order = [o for o, _ in ranked]
+    for o in order:
+        if run.out_of_time():
+            return None
+        if run.try_pick(o):
+            run.events.append(Event("fallback", (o,)))
+            return o
+    return None
+
+
+def _rollout_planner(run: _Run) -> PlanResult:
+    """Rollout planner (`_rollout.py`) from the run's current state (the target is known):
+    candidates best first; a motion failure drops the candidate until the next removal."""
+    from ._rollout import rollout_order
+
+    m = run.xy.shape[0]
+    cut = np.zeros(m, bool)
+    arrays = (run.shelf, run.robot, run.xy, run.radius)
+    width = run.settings.rollout_width
+    ranked = rollout_order(arrays, run.model(), run.target, cut, run.tg, width)
+    initial = [ranked[0][0]] if ranked else []
+    while True:
+        if run.out_of_time():
+            return run.result(False, initial, "time limit")
+        if not ranked:
+            if run.settings.fallback != "motion":
+                return run.result(False, initial, "no rollout reaches the target in the T-graph")
+            o = _fallback_pick(run)
+            if o is None:
+                return run.result(
+                    False, initial, "no rollout reaches the target; fallback found no pick"
+                )
+        else:
+            o = ranked[0][0]
+            if not run.try_pick(o):
+                cut[o] = True
+                ranked = [c for c in ranked if c[0] != o]
+                continue
+        if o == run.target:
+            return run.result(True, initial)
+        run.sense()
+        cut[:] = False
+        ranked = rollout_order(arrays, run.model(), run.target, cut, run.tg, width)
+        run.events.append(Event("replanned", tuple(c[0] for c in ranked)))
 
 
 def _search(run: _Run) -> PlanResult | None:
@@ -442,7 +522,8 @@ def plan_scene(
         scene: a `Scene`, or a `SceneBatch` holding one scene.
         settings: planner, case, replanning mode and geometry (`PlannerSettings`).
         oracle: motion oracle `(WorldState, object index) -> bool`; `always_feasible` is the task
-            level, `random_failure(p, seed)` injects failures.
+            level, `PlanarOracle()` the planar accessibility oracle (`_optimal.py`),
+            `random_failure(p, seed)` injects failures.
 
     Returns:
         A `PlanResult` (object indices are the scene's, target last on success).
@@ -460,6 +541,11 @@ def plan_scene(
         return _to_objects(
             _base_planner(run, None if settings.case != "III" or not run.executed else []), run
         )
+    if settings.planner == "rollout":
+        failed = _search(run)
+        if failed is not None:
+            return _to_objects(failed, run)
+        return _to_objects(_rollout_planner(run), run)
     if settings.planner == "distance":
         return _to_objects(_distance_planner(run), run)
     return _to_objects(_vfh_planner(run), run)

@@ -24,6 +24,10 @@ __all__ = [
 
 PLANNERS = ("proposed", "distance", "vfh")
 """RelocPlanner (Alg. 4 with BasePlanner, Alg. 3) and the two baselines."""
+EXTRA_PLANNERS = ("rollout",)
+"""Planners beyond the paper (`_rollout.py`), accepted by `PlannerSettings`."""
+FALLBACKS = ("none", "motion")
+"""`PlannerSettings.fallback`: Alg. 3 as written, or no dead ends (`_planners._fallback_pick`)."""
 REPLAN_MODES = ("always", "on_change")
 VOLUME_METRICS = ("voxel", "authors")
 
@@ -31,7 +35,7 @@ VOLUME_METRICS = ("voxel", "authors")
 def supports_case(planner: str, case: str) -> bool:
     """Whether `planner` can run perception `case`: the baselines need the target's pose, so
     they run Cases I and II only (the paper compares them there, Sec. V-A)."""
-    return planner == "proposed" or case != "III"
+    return planner in ("proposed", "rollout") or case != "III"
 
 
 def planner_runs(planners: Iterable[str], cases: Iterable[str]) -> list[tuple[str, str]]:
@@ -58,6 +62,11 @@ class PlannerSettings:
         time_limit_s: per-instance limit of task and motion planning together.
         corridor_width_m, corridor_step_m: Distance baseline corridor (6 cm, +2 cm per failure).
         vfh_range_deg, vfh_range_step_deg: VFH+ angle range (90 deg, +10 deg per failure).
+        fallback: "none" (Alg. 3 as written: stop when the T-graph has no path) or "motion"
+            (then try the objects the planar oracle says are reachable with the motion oracle,
+            the target first, then by rollout score, then nearest to the robot; remove the first
+            that works and replan; a "fallback" event). Planners "proposed" and "rollout".
+        rollout_width: candidates scored per pick by the "rollout" planner (`_rollout.py`).
     """
 
     planner: str = "proposed"
@@ -71,10 +80,13 @@ class PlannerSettings:
     corridor_step_m: float = 0.02
     vfh_range_deg: float = 90.0
     vfh_range_step_deg: float = 10.0
+    fallback: str = "none"
+    rollout_width: int = 8
 
     def __post_init__(self):
         for name, allowed in (
-            ("planner", PLANNERS),
+            ("planner", PLANNERS + EXTRA_PLANNERS),
+            ("fallback", FALLBACKS),
             ("case", CASES),
             ("replan", REPLAN_MODES),
             ("volume_metric", VOLUME_METRICS),
@@ -99,6 +111,9 @@ class PlannerSettings:
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
                 raise ValueError(f"{name}: expected a finite number > 0, got {v!r}")
+        w = self.rollout_width
+        if isinstance(w, bool) or not isinstance(w, int) or w < 1:
+            raise ValueError(f"rollout_width: expected an integer >= 1, got {w!r}")
 
     @property
     def edge_rule(self) -> str:
