@@ -37,9 +37,9 @@ from pathlib import Path
 import numpy as np
 
 from .._util import require_extra
-from ..geometry import TGraphSettings
+from ..geometry import PlanarSettings, TGraphSettings
 from ..perception import initial_known
-from ..planning import PlannerSettings, plan_batch, plan_scene
+from ..planning import PlanarOracle, PlannerSettings, min_relocations, plan_batch, plan_scene
 from ..scene import sample_scenes
 
 __all__ = [
@@ -92,10 +92,6 @@ FAILURE_KINDS = ("T-graph dead end", "search dead end", "motion failure", "time 
 """Where a failed run's failure comes from (`classify_failure`)."""
 
 Z95 = 1.959963984540054
-
-_ORACLE_HOMES = ("jaxretrieve.planning", "jaxretrieve.geometry", "jaxretrieve")
-"""Where the exact-minimum and planar oracles of issue 13 (items 1-2) may live; the report
-uses them when the library has them and says so when it does not."""
 
 
 # ---------------------------------------------------------------------------------------------
@@ -1016,17 +1012,8 @@ def _cells_of(case: str, on_change: bool = True) -> list[tuple[str, str]]:
 
 
 def planar_oracle():
-    """(PlanarOracle, PlanarSettings) of the library (issue 13, item 2), or None."""
-    import importlib
-
-    for name in _ORACLE_HOMES:
-        try:
-            mod = importlib.import_module(name)
-        except ImportError:
-            continue
-        if hasattr(mod, "PlanarOracle") and hasattr(mod, "PlanarSettings"):
-            return mod.PlanarOracle, mod.PlanarSettings
-    return None
+    """(PlanarOracle, PlanarSettings): the planar task-level oracle (issue 13, item 2)."""
+    return PlanarOracle, PlanarSettings
 
 
 def planar_oracle_available() -> bool:
@@ -1237,17 +1224,8 @@ def run_tamp(
 
 
 def optimal_oracle():
-    """The exact-minimum function of the library, or None when this build has none."""
-    import importlib
-
-    for name in _ORACLE_HOMES:
-        try:
-            fn = getattr(importlib.import_module(name), "min_relocations", None)
-        except ImportError:
-            continue
-        if fn is not None:
-            return fn
-    return None
+    """The exact-minimum function (`min_relocations`, issue 13, item 1)."""
+    return min_relocations
 
 
 def optimality_gap(
@@ -2304,14 +2282,7 @@ def _minimum_relocated(
     oracle, scenes, max_removals: int, robot_size: float, safety_margin: float
 ) -> np.ndarray:
     """(B,) minimum #relocated (obstacles + the target), -1 above `max_removals`."""
-    import importlib
-
-    kw = {}
-    planar = getattr(importlib.import_module(oracle.__module__), "PlanarSettings", None)
-    if planar is not None:
-        kw["settings"] = planar(robot_size=robot_size, safety_margin=safety_margin)
-    elif (robot_size, safety_margin) != (TGraphSettings.robot_size, TGraphSettings.safety_margin):
-        return np.full(scenes.batch_size, -1, np.int64)
+    kw = {"settings": PlanarSettings(robot_size=robot_size, safety_margin=safety_margin)}
     res = oracle(scenes, max_removals=max_removals, **kw)
     m = np.asarray(getattr(res, "min_removals", res))
     return np.where(m >= 0, m + 1, -1)
