@@ -418,7 +418,7 @@ class ReportConfig:
     tamp_n_objects: tuple[int, ...] = (12, 16, 20)
     tamp_cases: tuple[tuple[str, tuple[str, ...]], ...] = (
         ("ompl", ("I", "II", "III")),
-        ("ompl_r05", ("I", "II")),
+        ("ompl_r05", ("I",)),
     )
     tamp_on_change: tuple[str, ...] = ()
     task_on_change: tuple[str, ...] = ("task", "task_planar")
@@ -2258,7 +2258,8 @@ def _optimality(oracle, config: ReportConfig, index: CellIndex, log) -> tuple[li
     hands: dict[tuple[float, float], list[Cell]] = {}
     for c in index.cells:
         s = SETTINGS[c.setting]
-        hands.setdefault((s.robot_size, s.safety_margin), []).append(c)
+        if (s.robot_size, s.safety_margin) == (_RR, TGraphSettings.safety_margin):
+            hands.setdefault((s.robot_size, s.safety_margin), []).append(c)
     gaps = []
     for (r_r, r_s), cells in hands.items():
         minima = {}
@@ -2270,7 +2271,8 @@ def _optimality(oracle, config: ReportConfig, index: CellIndex, log) -> tuple[li
     note = (
         "Exact minimum #relocated (target included) from the planar oracle "
         f"(`min_relocations`), first {k} scenes of each N (TAMP: its instances), with the "
-        f"setting's hand size, removal sets up to {config.optimal_max_removals} obstacles "
+        f"default hand (r_r = {_RR}; the r_r = 0.05 settings are not compared), removal sets "
+        f"up to {config.optimal_max_removals} obstacles "
         "(scenes above the limit are left out). `below the minimum` counts successful runs "
         "that relocated fewer objects than the planar minimum: possible with the `vfh` edge "
         "rule, whose cone test is not a planar path of the hand-with-object disk."
