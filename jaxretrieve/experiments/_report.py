@@ -1735,7 +1735,7 @@ def _columns(index: CellIndex, table3: list[dict] | None) -> list[Column]:
                 cols.append(
                     Column(short + (" (on_change)" if replan != "always" else ""), key, replan)
                 )
-    cols.append(Column("MJX execution (Table III)", "sim", "always", table3=True))
+    cols.append(Column("simulated execution (Table III)", "sim", "always", table3=True))
     return cols
 
 
@@ -2274,8 +2274,10 @@ def _optimality(oracle, config: ReportConfig, index: CellIndex, log) -> tuple[li
         f"default hand (r_r = {_RR}; the r_r = 0.05 settings are not compared), removal sets "
         f"up to {config.optimal_max_removals} obstacles "
         "(scenes above the limit are left out). `below the minimum` counts successful runs "
-        "that relocated fewer objects than the planar minimum: possible with the `vfh` edge "
-        "rule, whose cone test is not a planar path of the hand-with-object disk."
+        "that relocated fewer objects than the planar minimum: possible where a pick the "
+        "planar model forbids is allowed, i.e. with the always-feasible oracle (every pick "
+        "succeeds, reachable or not) and with the `vfh` edge rule, whose cone test is not a "
+        "planar path of the hand-with-object disk."
     )
     return gaps, note
 
