@@ -1,0 +1,166 @@
+"""`jaxretrieve reproduce [--quick] --out DIR`: the reproduction report (issue 13, item 5).
+
+The report runs the paper's experiments (task level, OMPL motion, Table III's simulated
+execution) and writes DIR/README.md with the paper's Tables I-III beside ours, a claims table
+and plots. `jaxretrieve.experiments._report` has the tables, rules and plots; this module adds
+Table III, which needs the MuJoCo executor of `sim/` (`jaxretrieve/` never imports `sim/`).
+
+Registered as a CLI plugin (`add_reproduce_command`); also `python -m sim.reproduce ...`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import dataclasses
+import io
+import json
+import shlex
+import statistics
+import sys
+import tempfile
+import time
+from collections.abc import Callable, Sequence
+from pathlib import Path
+
+__all__ = ["add_reproduce_command", "main", "run", "table3_from_sim", "table3_rows"]
+
+
+SIMULATE_FORMAT = "jaxretrieve.simulate/1"
+
+
+def _simulate_plugin():
+    """`sim.cli.add_commands` (adds `simulate`), or None when this build has no executor."""
+    try:
+        from .cli import add_commands
+    except ImportError:
+        return None
+    return add_commands
+
+
+def _sd(xs: list[float]) -> float | None:
+    return statistics.stdev(xs) if len(xs) > 1 else None
+
+
+def table3_rows(payload: dict) -> list[dict]:
+    """Table III rows of a `jaxretrieve.simulate/1` payload, with sd and success counts taken
+    from its per-instance runs where the rows have none.
+
+    Raises:
+        ValueError: not a `jaxretrieve.simulate/1` payload.
+    """
+    if not isinstance(payload, dict) or payload.get("format") != SIMULATE_FORMAT:
+        raise ValueError(f"Table III: expected a {SIMULATE_FORMAT} payload")
+    rows = [dict(r) for r in payload.get("rows", [])]
+    runs = payload.get("runs") or []
+    for r in rows:
+        mine = [x for x in runs if isinstance(x, dict) and x.get("planner") == r["planner"]]
+        ok = [x for x in mine if x.get("planned_success", x.get("success"))]
+        if "sd_relocated" not in r:
+            r["sd_relocated"] = _sd([x["n_relocated"] for x in ok if "n_relocated" in x])
+        if "sd_total_time_s" not in r:
+            r["sd_total_time_s"] = _sd([x["total_time_s"] for x in ok if "total_time_s" in x])
+        if "successes" not in r:  # the means are over the planned successes
+            r["successes"] = round(r["planned_success_rate"] * r["instances"])
+    return rows
+
+
+def table3_from_sim(config, log: Callable[[str], None]) -> tuple[list[dict] | None, str]:
+    """Table III: runs sim/'s `simulate` command (Case I, N = 20, `config.sim_instances`
+    instances, the three planners, `config.seed`) and reads its `--json` rows; (None, why)
+    when this build has no executor."""
+    add = _simulate_plugin()
+    if add is None:
+        return None, "the `simulate` command of sim/ (issue 10) is not in this build"
+    parser = argparse.ArgumentParser(prog="simulate")
+    add(parser.add_subparsers(dest="command"))
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "simulate.json"
+        cmd = (
+            f"simulate --n-objects 20 --instances {config.sim_instances} --case I "
+            f"--seed {config.seed} --workers {config.workers} --quiet"
+        )
+        argv = cmd.split() + ["--json", str(path)]
+        args = parser.parse_args(argv)
+        t0 = time.perf_counter()
+        with contextlib.redirect_stdout(io.StringIO()) as printed:
+            rc = args.run(args)
+        if rc not in (0, None) or not path.exists():
+            return None, f"`jaxretrieve {cmd}` failed (exit {rc})"
+        payload = json.loads(path.read_text())
+        rows = table3_rows(payload)
+    log(printed.getvalue().rstrip())
+    engine = (payload.get("parameters") or {}).get("engine", "?")
+    note = (
+        f"From `jaxretrieve {cmd}` ({time.perf_counter() - t0:.0f} s): every instance planned "
+        f"with OMPL motion, then executed in MuJoCo (engine `{engine}`); total time = planning "
+        "wall time on this CPU + simulated execution time; success = target carried out in "
+        "the simulation (planned success in its own row)."
+    )
+    return rows, note
+
+
+def run(args: argparse.Namespace) -> int:
+    """Runs the report; user errors raise ValueError (the CLI prints one line, exit 2)."""
+    from jaxretrieve.experiments._report import FULL, QUICK, check_out_dir, run_report
+
+    check_out_dir(args.out)
+    config = QUICK if args.quick else FULL
+    changes = {}
+    if args.seed is not None:
+        changes["seed"] = args.seed
+    if args.workers is not None:
+        changes["workers"] = args.workers
+    if changes:
+        config = dataclasses.replace(config, **changes)
+    argv = (
+        getattr(args, "argv", None)
+        or "jaxretrieve reproduce"
+        + (" --quick" if args.quick else "")
+        + f" --out {shlex.quote(str(args.out))}"
+    )
+    out = run_report(config, args.out, table3_provider=table3_from_sim, argv=argv)
+    print(f"report written to {out}/README.md")
+    return 0
+
+
+def _add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--out", required=True, help="report folder (created or replaced)")
+    p.add_argument(
+        "--quick", action="store_true", help="a smoke run with tiny instance counts (< 5 min)"
+    )
+    p.add_argument("--seed", type=int, default=None, help="scene seed (default 0)")
+    p.add_argument("--workers", type=int, default=None, help="processes of the TAMP runs (2)")
+
+
+def add_reproduce_command(subparsers) -> None:
+    """Adds `reproduce` to a CLI's subparsers (`set_defaults(run=...)`)."""
+    p = subparsers.add_parser(
+        "reproduce", help="run the paper's experiments and write the reproduction report"
+    )
+    _add_arguments(p)
+    p.set_defaults(run=run)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """`python -m sim.reproduce [--quick] --out DIR`."""
+    from jaxretrieve._util import MissingExtraError
+
+    p = argparse.ArgumentParser(prog="python -m sim.reproduce")
+    _add_arguments(p)
+    args = p.parse_args(argv)
+    args.argv = "python -m sim.reproduce " + " ".join(
+        shlex.quote(a) for a in (sys.argv[1:] if argv is None else argv)
+    )
+    try:
+        return run(args)
+    except (ValueError, OSError, MissingExtraError) as exc:
+        print(f"reproduce: error: {str(exc).splitlines()[0]}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("reproduce: interrupted (the previous report, if any, is intact)", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())
