@@ -14,6 +14,7 @@ def main() -> int:
         "sim": "bench.sim",
         "optimal": "bench.optimal",
         "compare": "bench.compare",
+        "vfh_variants": "bench.vfh_variants",
     }
     if len(sys.argv) < 2 or sys.argv[1] not in names:
         print(f"usage: python -m bench {{{','.join(names)}}} [options]  (-h for options)")

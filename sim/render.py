@@ -163,14 +163,11 @@ _KERNELS: dict[str, Any] = {}
 
 
 def _perception_kernels():
-    """Jitted `column_shadows_one` and `grid_counts` of the perception layer (either layout)."""
+    """Jitted `column_shadows_one` and `grid_counts` of the perception layer."""
     if not _KERNELS:
         import jax
 
-        try:
-            from jaxretrieve.perception import column_shadows_one, grid_counts
-        except ImportError:
-            from jaxretrieve._perception import column_shadows_one, grid_counts
+        from jaxretrieve.perception import column_shadows_one, grid_counts
         _KERNELS["shadows"] = jax.jit(column_shadows_one, static_argnames=("settings",))
         _KERNELS["grid_counts"] = grid_counts
     return _KERNELS["shadows"], _KERNELS["grid_counts"]

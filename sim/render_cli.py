@@ -79,13 +79,17 @@ def add_render_command(subparsers) -> None:
         default=None,
         help="frame for --frame-png (default: when the last pick's object is lifted)",
     )
-    r.add_argument("--case", default="I", choices=["I", "II", "III"])
-    r.add_argument("--planner", default="proposed", choices=["proposed", "distance", "vfh"])
-    r.add_argument("--replan", default="always", choices=["always", "on_change"])
-    r.add_argument("--volume-metric", default="voxel", choices=["voxel", "authors"])
-    r.add_argument("--edge-rule", default="vfh", choices=["vfh", "swept"])
-    r.add_argument("--robot-size", type=_nonneg_float, default=0.035)
-    r.add_argument("--safety-margin", type=_nonneg_float, default=0.002)
+    from jaxretrieve.geometry import EDGE_RULES, TGraphSettings
+    from jaxretrieve.planning import CASES, PLANNERS, REPLAN_MODES, VOLUME_METRICS, PlannerSettings
+
+    ps, tg = PlannerSettings(), TGraphSettings()
+    r.add_argument("--case", default=ps.case, choices=CASES)
+    r.add_argument("--planner", default=ps.planner, choices=PLANNERS)
+    r.add_argument("--replan", default=ps.replan, choices=REPLAN_MODES)
+    r.add_argument("--volume-metric", default=ps.volume_metric, choices=VOLUME_METRICS)
+    r.add_argument("--edge-rule", default=tg.edge_rule, choices=EDGE_RULES)
+    r.add_argument("--robot-size", type=_nonneg_float, default=tg.robot_size, help="r_r, metres")
+    r.add_argument("--safety-margin", type=_nonneg_float, default=tg.safety_margin, help="r_s, m")
     r.add_argument("--no-plan", action="store_true", help="--out: scene, T-graph, path only")
     r.add_argument(
         "--motion-seed",
@@ -157,9 +161,9 @@ def _run(args) -> int:
         planner=args.planner,
         case=args.case,
         replan=args.replan,
-        edge_rule=args.edge_rule,
-        robot_size=args.robot_size,
-        safety_margin=args.safety_margin,
+        tgraph=jr.TGraphSettings(
+            args.edge_rule, robot_size=args.robot_size, safety_margin=args.safety_margin
+        ),
         volume_metric=args.volume_metric,
     )
     video = None

@@ -23,6 +23,7 @@ def _fn(x, y):
     return (x * 2.0 + y, jnp.sum(x) > y)
 
 
+@pytest.mark.slow
 @settings(max_examples=15, deadline=None)
 @given(st.lists(st.booleans(), min_size=1, max_size=12), st.integers(1, 5))
 def test_compacted_equals_vmap_on_the_used_lanes(use, chunk):
@@ -71,7 +72,9 @@ def test_compare_matches_rows_and_gives_speedups(tmp_path, capsys):
     assert compare_main([str(fo), str(fn)]) == 2
 
 
-@pytest.mark.parametrize("case", ["I", pytest.param("III", marks=pytest.mark.slow)])
+# The short path is off by default on every backend (SHORT_PATH): its equality check is slow-tier.
+@pytest.mark.slow
+@pytest.mark.parametrize("case", ["I", "III"])
 def test_short_path_scheduler_equals_per_scene(case):
     """The refilling scheduler with `short_path=True` (picks planned from the robot and target
     rows where that is exact) gives the per-scene planner's plans."""

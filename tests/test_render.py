@@ -194,16 +194,7 @@ def test_cli_writes_the_top_view_and_gives_one_line_errors(scene, tmp_path, caps
 
 NO_GL = [
     pytest.param({"MUJOCO_GL": "egl", "PYOPENGL_PLATFORM": "osmesa"}, "MUJOCO_GL=egl", id="egl"),
-    pytest.param(
-        {"MUJOCO_GL": "impossible"},
-        "MUJOCO_GL=impossible",
-        id="impossible",
-        marks=pytest.mark.xfail(
-            strict=True,
-            reason="sim/__init__.py imports mujoco, which raises on an invalid MUJOCO_GL, before "
-            "sim.render runs: needs sim/__init__.py to catch it (render helper's report)",
-        ),
-    ),
+    pytest.param({"MUJOCO_GL": "impossible"}, "MUJOCO_GL=impossible", id="impossible"),
 ]
 
 

@@ -45,6 +45,7 @@ def _run(mode: str) -> dict:
     return json.loads(proc.stdout.strip().splitlines()[-1])
 
 
+@pytest.mark.slow
 def test_four_fake_devices_match_one():
     result = _run("quick")
     assert result and all(result.values()), result
