@@ -45,7 +45,8 @@ class _Parser(argparse.ArgumentParser):
         raise CliError(message)
 
 
-def _positive_int(text: str) -> int:
+def positive_int(text: str) -> int:
+    """argparse type: an integer >= 1 (plugins use these types too)."""
     try:
         v = int(text)
     except ValueError:
@@ -58,7 +59,7 @@ def _positive_int(text: str) -> int:
 def _n_objects(text: str) -> int:
     from .scene._scene import MAX_OBJECTS
 
-    v = _positive_int(text)
+    v = positive_int(text)
     if v > MAX_OBJECTS:
         raise argparse.ArgumentTypeError(
             f"{v} objects exceed the limit of {MAX_OBJECTS} per scene (MAX_OBJECTS)"
@@ -78,7 +79,8 @@ def _check_fit(n_objects) -> None:
             raise CliError(f"--n-objects: {exc}") from None
 
 
-def _nonneg_float(text: str) -> float:
+def nonneg_float(text: str) -> float:
+    """argparse type: a finite number >= 0."""
     try:
         v = float(text)
     except ValueError:
@@ -88,7 +90,27 @@ def _nonneg_float(text: str) -> float:
     return v
 
 
-def _seed(text: str) -> int:
+def positive_float(text: str) -> float:
+    """argparse type: a finite number > 0."""
+    v = nonneg_float(text)
+    if v <= 0:
+        raise argparse.ArgumentTypeError(f"expected a finite number > 0, got {text!r}")
+    return v
+
+
+def nonneg_int(text: str) -> int:
+    """argparse type: an integer >= 0."""
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text!r}") from None
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text!r}")
+    return v
+
+
+def seed(text: str) -> int:
+    """argparse type: a seed in [0, 2**32)."""
     try:
         v = int(text)
     except ValueError:
@@ -118,13 +140,13 @@ def _geometry(parser, volume: bool = True) -> None:
     )
     parser.add_argument(
         "--robot-size",
-        type=_nonneg_float,
+        type=nonneg_float,
         default=_TG.robot_size,
         help=_GEOMETRY_HELP["robot_size"],
     )
     parser.add_argument(
         "--safety-margin",
-        type=_nonneg_float,
+        type=nonneg_float,
         default=_TG.safety_margin,
         help=_GEOMETRY_HELP["safety_margin"],
     )
@@ -216,8 +238,8 @@ def _build_parser() -> argparse.ArgumentParser:
         "jaxretrieve sample --n-objects 20 --count 1000 --seed 0 --out scenes.jsonl",
     )
     s.add_argument("--n-objects", type=_n_objects, default=20, help=n_help)
-    s.add_argument("--count", type=_positive_int, default=1000, help="number of scenes")
-    s.add_argument("--seed", type=_seed, default=0, help="scene seed in [0, 2**32)")
+    s.add_argument("--count", type=positive_int, default=1000, help="number of scenes")
+    s.add_argument("--seed", type=seed, default=0, help="scene seed in [0, 2**32)")
     s.add_argument(
         "--start-index", type=int, default=0, help="global index of the first scene of the seed"
     )
@@ -255,7 +277,7 @@ def _build_parser() -> argparse.ArgumentParser:
     )
     pl.add_argument(
         "--motion-seed",
-        type=_seed,
+        type=seed,
         default=0,
         help="--motion ompl: scene i of the file (N objects) is planned with the motion seed "
         "instance_seed(S, N, i); for a file from `sample --seed S --start-index 0` this is the "
@@ -308,8 +330,8 @@ def _build_parser() -> argparse.ArgumentParser:
     e.add_argument(
         "--n-objects", type=_n_objects, nargs="+", default=[12, 16, 20], help=n_help + ", each"
     )
-    e.add_argument("--instances", type=_positive_int, default=1000, help="scenes per cell")
-    e.add_argument("--seed", type=_seed, default=0, help="scene seed in [0, 2**32)")
+    e.add_argument("--instances", type=positive_int, default=1000, help="scenes per cell")
+    e.add_argument("--seed", type=seed, default=0, help="scene seed in [0, 2**32)")
     e.add_argument(
         "--cases",
         nargs="+",
@@ -338,7 +360,7 @@ def _build_parser() -> argparse.ArgumentParser:
     )
     e.add_argument(
         "--workers",
-        type=_positive_int,
+        type=positive_int,
         default=2,
         help="processes for --motion ompl (results do not depend on it)",
     )
@@ -356,7 +378,7 @@ def _build_parser() -> argparse.ArgumentParser:
         "jaxretrieve dataset verify ds/",
     )
     g.add_argument("--n-objects", type=_n_objects, nargs="+", default=[20], help=n_help + ", each")
-    g.add_argument("--count", type=_positive_int, default=1000, help="scenes per N")
+    g.add_argument("--count", type=positive_int, default=1000, help="scenes per N")
     g.add_argument(
         "--case",
         nargs="+",
@@ -371,27 +393,27 @@ def _build_parser() -> argparse.ArgumentParser:
         choices=PLANNERS,
         help="planners (the baselines run Cases I and II only)",
     )
-    g.add_argument("--seed", type=_seed, default=0, help="scene seed in [0, 2**32)")
+    g.add_argument("--seed", type=seed, default=0, help="scene seed in [0, 2**32)")
     g.add_argument(
         "--out", required=True, help="dataset folder (created; a rerun resumes); required"
     )
-    g.add_argument("--shard-size", type=_positive_int, default=100000, help="scenes per shard")
+    g.add_argument("--shard-size", type=positive_int, default=100000, help="scenes per shard")
     g.add_argument(
         "--batch-size",
-        type=_positive_int,
+        type=positive_int,
         default=8192,
         help="scenes per planning batch, over all devices (does not change the files)",
     )
     g.add_argument(
         "--devices",
-        type=_positive_int,
+        type=positive_int,
         default=None,
         help="local devices (GPUs) each batch is sharded over; default: all (does not "
         "change the files)",
     )
     g.add_argument(
         "--workers",
-        type=_positive_int,
+        type=positive_int,
         default=1,
         help="shards computed at once (processes, or Ray tasks)",
     )
@@ -450,11 +472,11 @@ def _build_parser() -> argparse.ArgumentParser:
         "reachability, #relocated, accessible objects and T-graphs per second.",
         "jaxretrieve demo --count 1000 --n-objects 12 16 20",
     )
-    d.add_argument("--count", type=_positive_int, default=1000, help="scenes per N")
+    d.add_argument("--count", type=positive_int, default=1000, help="scenes per N")
     d.add_argument(
         "--n-objects", type=_n_objects, nargs="+", default=[12, 16, 20], help=n_help + ", each"
     )
-    d.add_argument("--seed", type=_seed, default=0, help="scene seed in [0, 2**32)")
+    d.add_argument("--seed", type=seed, default=0, help="scene seed in [0, 2**32)")
     _add_plugin_commands(sub)
     return p
 
@@ -855,10 +877,10 @@ def _add_optimal_parser(sub) -> None:
     o = sub.add_parser("optimal", help="exact minimum relocations (planar hand, any path)")
     o.add_argument("file", help="scene file (.json or .jsonl)")
     o.add_argument("--max-removals", type=int, default=5, help="largest removal set searched")
-    o.add_argument("--robot-size", type=_nonneg_float, default=TGraphSettings.robot_size)
-    o.add_argument("--safety-margin", type=_nonneg_float, default=TGraphSettings.safety_margin)
+    o.add_argument("--robot-size", type=nonneg_float, default=TGraphSettings.robot_size)
+    o.add_argument("--safety-margin", type=nonneg_float, default=TGraphSettings.safety_margin)
     o.add_argument(
-        "--grasp-offset", type=_nonneg_float, default=None, help="goal radius rho (default r_r)"
+        "--grasp-offset", type=nonneg_float, default=None, help="goal radius rho (default r_r)"
     )
     o.add_argument("--json", action="store_true", help="one JSON line per scene")
 

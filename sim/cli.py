@@ -46,39 +46,13 @@ import time
 
 import numpy as np
 
-__all__ = ["add_commands", "main", "PAPER_TABLE_III", "SIMULATE_FORMAT"]
+from jaxretrieve.cli import positive_int, seed
+
+__all__ = ["add_commands", "main", "SIMULATE_FORMAT"]
 
 SIMULATE_FORMAT = "jaxretrieve.simulate/1"
 
-PAPER_TABLE_III = {
-    # planner: (total time mean, sd (s), #relocated mean, sd, success %); Case I, N = 20, 10 runs
-    "proposed": (73.63, 25.37, 2.8, 0.79, 100.0),
-    "distance": (108.59, 40.49, 3.88, 0.99, 80.0),
-    "vfh": (94.04, 29.56, 3.21, 0.60, 80.0),
-}
-"""Table III of the paper (V-REP execution, Case I, N = 20, 10 instances)."""
-
 PLANNER_NAMES = ("proposed", "distance", "vfh")
-
-
-def _positive_int(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
-    if v < 1:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}")
-    return v
-
-
-def _seed(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer seed, got {text!r}") from None
-    if not 0 <= v < 2**32:
-        raise argparse.ArgumentTypeError(f"seed must be in [0, 2**32), got {v}")
-    return v
 
 
 def add_commands(subparsers) -> None:
@@ -89,10 +63,10 @@ def add_commands(subparsers) -> None:
         description="Plan instances with the motion layer and execute them in MuJoCo / MJX, "
         "or replay the trajectories of a --motion ompl dataset (--dataset).",
     )
-    s.add_argument("--n-objects", type=_positive_int, default=20)
-    s.add_argument("--instances", type=_positive_int, default=10)
+    s.add_argument("--n-objects", type=positive_int, default=20)
+    s.add_argument("--instances", type=positive_int, default=10)
     s.add_argument("--case", default="I", choices=["I", "II", "III"])
-    s.add_argument("--seed", type=_seed, default=0)
+    s.add_argument("--seed", type=seed, default=0)
     s.add_argument("--planners", nargs="+", default=list(PLANNER_NAMES), choices=PLANNER_NAMES)
     s.add_argument(
         "--engine",
@@ -100,9 +74,9 @@ def add_commands(subparsers) -> None:
         choices=["mjx", "rollout", "mujoco"],
         help="default: rollout (MuJoCo's multithreaded C rollout) on a CPU, mjx on a GPU",
     )
-    s.add_argument("--workers", type=_positive_int, default=2, help="planning processes")
-    s.add_argument("--batch-size", type=_positive_int, default=64, help="scenes per sim call")
-    s.add_argument("--threads", type=_positive_int, default=None, help="rollout threads")
+    s.add_argument("--workers", type=positive_int, default=2, help="planning processes")
+    s.add_argument("--batch-size", type=positive_int, default=64, help="scenes per sim call")
+    s.add_argument("--threads", type=positive_int, default=None, help="rollout threads")
     s.add_argument("--json", default=None, help="write the results (jaxretrieve.simulate/1)")
     s.add_argument("--dataset", default=None, help="replay a --motion ompl dataset instead")
     s.add_argument("--quiet", action="store_true", help="no progress lines")
@@ -184,6 +158,8 @@ def summarize(runs: list[dict]) -> list[dict]:
         for r in ok:
             if not r["executed_success"]:
                 failures[r["failure"] or "other"] = failures.get(r["failure"] or "other", 0) + 1
+        from jaxretrieve.experiments import PAPER_TABLE_III
+
         paper = PAPER_TABLE_III.get(planner) if (case, n) == ("I", 20) else None
         rows.append(
             {

@@ -19,44 +19,9 @@ import argparse
 import sys
 from pathlib import Path
 
+from jaxretrieve.cli import nonneg_float, nonneg_int, positive_float, seed
+
 __all__ = ["add_render_command", "main", "run_render"]
-
-
-def _positive_float(text: str) -> float:
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
-    if not (v > 0 and v < float("inf")):
-        raise argparse.ArgumentTypeError(f"expected a finite number > 0, got {text!r}")
-    return v
-
-
-def _nonneg_float(text: str) -> float:
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
-    if not (v >= 0 and v < float("inf")):
-        raise argparse.ArgumentTypeError(f"expected a finite number >= 0, got {text!r}")
-    return v
-
-
-def _nonneg_int(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text!r}") from None
-    if v < 0:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text!r}")
-    return v
-
-
-def _seed(text: str) -> int:
-    v = _nonneg_int(text)
-    if v >= 2**32:
-        raise argparse.ArgumentTypeError(f"seed must be in [0, 2**32), got {v}")
-    return v
 
 
 def add_render_command(subparsers) -> None:
@@ -69,7 +34,7 @@ def add_render_command(subparsers) -> None:
         "(--video; needs MUJOCO_GL=egl or osmesa).",
     )
     r.add_argument("file", help="scene file (.json or .jsonl, format jaxretrieve.scene/1)")
-    r.add_argument("--index", type=_nonneg_int, default=0, help="scene K of the file (default 0)")
+    r.add_argument("--index", type=nonneg_int, default=0, help="scene K of the file (default 0)")
     r.add_argument("--out", default=None, help="top-view PNG to write")
     r.add_argument("--video", default=None, help="MP4 of the executed plan (motion layer)")
     r.add_argument("--frame-png", default=None, help="with --video: one frame as PNG")
@@ -88,21 +53,21 @@ def add_render_command(subparsers) -> None:
     r.add_argument("--replan", default=ps.replan, choices=REPLAN_MODES)
     r.add_argument("--volume-metric", default=ps.volume_metric, choices=VOLUME_METRICS)
     r.add_argument("--edge-rule", default=tg.edge_rule, choices=EDGE_RULES)
-    r.add_argument("--robot-size", type=_nonneg_float, default=tg.robot_size, help="r_r, metres")
-    r.add_argument("--safety-margin", type=_nonneg_float, default=tg.safety_margin, help="r_s, m")
+    r.add_argument("--robot-size", type=nonneg_float, default=tg.robot_size, help="r_r, metres")
+    r.add_argument("--safety-margin", type=nonneg_float, default=tg.safety_margin, help="r_s, m")
     r.add_argument("--no-plan", action="store_true", help="--out: scene, T-graph, path only")
     r.add_argument(
         "--motion-seed",
-        type=_seed,
+        type=seed,
         default=0,
         help="--video: scene K (N objects) is planned with motion seed instance_seed(S, N, K), "
         "as `jaxretrieve plan --motion ompl --motion-seed S` does",
     )
-    r.add_argument("--width", type=_nonneg_int, default=640, help="--video frame width (px)")
-    r.add_argument("--height", type=_nonneg_int, default=480, help="--video frame height (px)")
-    r.add_argument("--fps", type=_nonneg_int, default=30)
+    r.add_argument("--width", type=nonneg_int, default=640, help="--video frame width (px)")
+    r.add_argument("--height", type=nonneg_int, default=480, help="--video frame height (px)")
+    r.add_argument("--fps", type=nonneg_int, default=30)
     r.add_argument(
-        "--joint-speed", type=_positive_float, default=1.5, help="--video replay speed (rad/s)"
+        "--joint-speed", type=positive_float, default=1.5, help="--video replay speed (rad/s)"
     )
     r.add_argument("--camera", default="front", choices=["front", "top"], help="--video view")
     r.add_argument(
@@ -113,7 +78,7 @@ def add_render_command(subparsers) -> None:
         "MuJoCo; default) or the joint paths replayed without physics",
     )
     r.add_argument(
-        "--speed", type=_positive_float, default=1.0, help="--video --replay sim: playback speed"
+        "--speed", type=positive_float, default=1.0, help="--video --replay sim: playback speed"
     )
     r.set_defaults(run=run_render)
 

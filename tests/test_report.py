@@ -166,7 +166,7 @@ def test_table3_claims_from_simulate_rows():
             "mean_execution_time_s": 1.0,
             "displaced_objects_per_instance": 0.0,
         }
-        for p, (t, tsd, rel, rsd, s) in R.PAPER_TABLE3.items()
+        for p, (t, tsd, rel, rsd, s) in R.PAPER_TABLE_III.items()
     ]
     claims = [c for c in R.paper_claims((20,)) if c.table3]
     cols = [R.Column("sim", "sim", "always", table3=True)]

@@ -6,6 +6,7 @@ from ._gaps import GAPS_FORMAT as GAPS_FORMAT
 from ._gaps import optimality_gaps as optimality_gaps
 from ._task_level import EXPERIMENT_FORMAT as EXPERIMENT_FORMAT
 from ._task_level import PAPER_TABLE as PAPER_TABLE
+from ._task_level import PAPER_TABLE_III as PAPER_TABLE_III
 from ._task_level import PAPER_TIMES as PAPER_TIMES
 from ._task_level import format_table as format_table
 from ._task_level import run_task_level_experiment as run_task_level_experiment
@@ -17,6 +18,7 @@ __all__ = [
     "optimality_gaps",
     "EXPERIMENT_FORMAT",
     "PAPER_TABLE",
+    "PAPER_TABLE_III",
     "PAPER_TIMES",
     "TIMING_FIELDS",
     "format_table",

@@ -41,11 +41,11 @@ from ..geometry import PlanarSettings, TGraphSettings
 from ..perception import initial_known
 from ..planning import PlanarOracle, PlannerSettings, min_relocations, plan_batch, plan_scene
 from ..scene import sample_scenes
+from ._task_level import PAPER_TABLE_III
 
 __all__ = [
     "FAILURE_KINDS",
     "FULL",
-    "PAPER_TABLE3",
     "QUICK",
     "REPORT_FORMAT",
     "Claim",
@@ -72,14 +72,6 @@ PAPER_N = 20
 """Data points behind each mean and rate of the paper's Tables I-II (Sec. V-A)."""
 PAPER_N_SIM = 10
 """Instances behind Table III (Sec. V-B)."""
-
-# Nam et al. 2020, Table III (V-REP, Case I, N = 20, 10 instances): total time (planning and
-# execution) mean, sd (s); #relocated mean, sd; success rate (%).
-PAPER_TABLE3: dict[str, tuple[float, float, float, float, float]] = {
-    "proposed": (73.63, 25.37, 2.8, 0.79, 100),
-    "distance": (108.59, 40.49, 3.88, 0.99, 80),
-    "vfh": (94.04, 29.56, 3.21, 0.60, 80),
-}
 
 PLANNER_NAMES = {
     "proposed": "Proposed",
@@ -553,7 +545,7 @@ def _table3_claims() -> list[Claim]:
             a, b = _t3_row(t3, "proposed"), _t3_row(t3, base)
             if a is None or b is None:
                 return Check(None)
-            pa, pb = PAPER_TABLE3["proposed"], PAPER_TABLE3[base]
+            pa, pb = PAPER_TABLE_III["proposed"], PAPER_TABLE_III[base]
             return reduction_check(
                 _t3_estimate(a, "total_time_s"),
                 _t3_estimate(b, "total_time_s"),
@@ -568,7 +560,7 @@ def _table3_claims() -> list[Claim]:
             a, b = _t3_row(t3, "proposed"), _t3_row(t3, base)
             if a is None or b is None:
                 return Check(None)
-            pa, pb = PAPER_TABLE3["proposed"], PAPER_TABLE3[base]
+            pa, pb = PAPER_TABLE_III["proposed"], PAPER_TABLE_III[base]
             return reduction_check(
                 _t3_estimate(a, "relocated"),
                 _t3_estimate(b, "relocated"),
@@ -586,11 +578,11 @@ def _table3_claims() -> list[Claim]:
                 return Check(None)
             n = int(r["instances"])
             k = round(r["executed_success_rate"] * n)
-            return success_check(k, n, PAPER_TABLE3[planner][4] / 100, PAPER_N_SIM)
+            return success_check(k, n, PAPER_TABLE_III[planner][4] / 100, PAPER_N_SIM)
 
         return check
 
-    p, d, v = (PAPER_TABLE3[k] for k in ("proposed", "distance", "vfh"))
+    p, d, v = (PAPER_TABLE_III[k] for k in ("proposed", "distance", "vfh"))
     claims = [
         Claim(
             "t3-time-distance",
@@ -634,7 +626,7 @@ def _table3_claims() -> list[Claim]:
             Claim(
                 f"t3-success-{planner}",
                 f"Table III: {PLANNER_NAMES[planner]} executed success rate",
-                PAPER_TABLE3[planner][4] / 100,
+                PAPER_TABLE_III[planner][4] / 100,
                 "%",
                 "95% Newcombe interval of ours - paper (paper n = 10) contains 0",
                 succ(planner),
@@ -955,7 +947,7 @@ def format_table3(rows: list[dict] | None) -> str:
         cells = []
         for p in planners:
             r = _t3_row(rows, p)
-            paper = PAPER_TABLE3[p]
+            paper = PAPER_TABLE_III[p]
             if r is None:
                 cells.append(_cell_text("-", _ms((paper[im], paper[isd])), "-"))
                 continue
@@ -969,7 +961,7 @@ def format_table3(rows: list[dict] | None) -> str:
         cells = []
         for p in planners:
             r = _t3_row(rows, p)
-            paper = PAPER_TABLE3[p][4]
+            paper = PAPER_TABLE_III[p][4]
             v = None if r is None else r.get(field)
             ours = "-" if v is None else f"{100 * v:.0f}"
             cells.append(_cell_text(ours, f"{paper:.0f}", _diff(v, paper / 100, pct=True)))

@@ -55,6 +55,14 @@ PAPER_TABLE: dict[tuple[str, str, int], tuple[float, float, float]] = {
 
 # The same tables' times (s; Intel Core i9 3.6 GHz, Python 2.7, MoveIt/OMPL RRTConnect): total
 # task and motion planning time mean, sd, and time per action mean, sd.
+PAPER_TABLE_III: dict[str, tuple[float, float, float, float, float]] = {
+    "proposed": (73.63, 25.37, 2.8, 0.79, 100.0),
+    "distance": (108.59, 40.49, 3.88, 0.99, 80.0),
+    "vfh": (94.04, 29.56, 3.21, 0.60, 80.0),
+}
+"""Nam et al. 2020, Table III (V-REP execution, Case I, N = 20, 10 instances), per planner: total
+time (planning and execution) mean, sd (s); #relocated mean, sd; success rate (%)."""
+
 PAPER_TIMES: dict[tuple[str, str, int], tuple[float, float, float, float]] = {
     ("I", "proposed", 12): (13.99, 8.22, 5.29, 2.06),
     ("I", "distance", 12): (7.61, 5.06, 2.97, 1.19),
