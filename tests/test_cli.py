@@ -362,7 +362,8 @@ def test_plan_on_change_follows_the_initial_path(scene_file, capsys):
             assert row["executed"] == row["relocations"]
 
 
-def test_experiment_task_level(tmp_path, capsys):
+@pytest.mark.parametrize("cases", [("I",), pytest.param(("I", "II"), marks=pytest.mark.slow)])
+def test_experiment_task_level(tmp_path, capsys, cases):
     path = tmp_path / "exp.json"
     rc, out, err = run_main(
         capsys,
@@ -373,8 +374,7 @@ def test_experiment_task_level(tmp_path, capsys):
         "--instances",
         40,
         "--cases",
-        "I",
-        "II",
+        *cases,
         "--json",
         path,
     )
@@ -382,8 +382,8 @@ def test_experiment_task_level(tmp_path, capsys):
     data = json.loads(path.read_text())
     assert data["format"] == "jaxretrieve.experiment/1"
     rows = data["rows"]
-    # 2 cases x (proposed always + on_change, distance, vfh)
-    assert len(rows) == 8
+    # per case: proposed always + on_change, distance, vfh
+    assert len(rows) == 4 * len(cases)
     for r in rows:
         assert r["instances"] == 40 and 0 <= r["success_rate"] <= 1
         assert r["mean_relocated"] is None or r["mean_relocated"] >= 1

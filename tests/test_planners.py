@@ -218,11 +218,19 @@ def _check_batched_equals_per_scene(batch, s, slots, per_scene):
         )
 
 
-@pytest.mark.parametrize("planner,case,replan", ALL_CONFIGS)
-@pytest.mark.parametrize("slots", [0, 8])
+# Default tier: every config on 8 refilled lanes for 16 scenes (the Case III search loads at most
+# 8 // 4 runs per iteration, so lanes are refilled), the one-lane-per-scene scheduler (0) on the
+# configs with the most machinery (Case III search, a baseline); `_48` (slow) runs both
+# schedulers on every config.
+SCHEDULER_CASES = [(*c, 8) for c in ALL_CONFIGS] + [
+    ("proposed", "III", "on_change", 0),
+    ("vfh", "II", "always", 0),
+]
+
+
+@pytest.mark.parametrize("planner,case,replan,slots", SCHEDULER_CASES)
 def test_batched_equals_per_scene(planner, case, replan, slots):
-    """Both schedulers: every scene in its own lane (0), and 8 refilled lanes for 16 scenes
-    (the Case III search loads at most 8 // 4 runs per iteration, so lanes are refilled)."""
+    """Batched plans equal per-scene plans, scene by scene."""
     s = PlannerSettings(planner=planner, case=case, replan=replan)
     _check_batched_equals_per_scene(_shared_batch(), s, slots, lambda i: _per_scene(s, i))
 
