@@ -321,6 +321,46 @@ def _acc_steps_fn(displaced_m: float, cos_t: float):
     return jax.jit(jax.vmap(scene, in_axes=(0, 0, 0, 0, None)))
 
 
+def mujoco_chunk(model, data, state: np.ndarray, control: np.ndarray):
+    """One chunk of the "mujoco" engine for one scene: from the full physics state `state`
+    (warm start zeroed, as `mujoco.rollout` starts each call), one `mj_step` per row of
+    `control` (ctrl and eq_active, `reference_np`); returns the full states (chunk, nstate)
+    after each step and the sensor data (chunk, nsensordata)."""
+    spec = mujoco.mjtState.mjSTATE_CTRL | mujoco.mjtState.mjSTATE_EQ_ACTIVE
+    full = mujoco.mjtState.mjSTATE_FULLPHYSICS
+    st = np.zeros((len(control), mujoco.mj_stateSize(model, full)))
+    sens = np.zeros((len(control), model.nsensordata))
+    mujoco.mj_setState(model, data, state, full)
+    data.qacc_warmstart[:] = 0.0
+    for j in range(len(control)):
+        mujoco.mj_setState(model, data, control[j], spec)
+        mujoco.mj_step(model, data)
+        mujoco.mj_getState(model, data, st[j], full)
+        sens[j] = data.sensordata
+    return st, sens
+
+
+def scene_states(sm: SimModel, sch: Schedule, k: int, chunk: int = 500):
+    """Yields (first step, full states (n, nstate)) of scene k of `sch`, chunk by chunk, stepped
+    exactly as `execute(..., engine="mujoco")` steps it (same model, initial state, float64
+    reference and chunking); for pictures and videos of an execution."""
+    s = sm.settings
+    model = scene_model(sm, sch, k)
+    data = mujoco.MjData(model)
+    full = mujoco.mjtState.mjSTATE_FULLPHYSICS
+    state = np.zeros(mujoco.mj_stateSize(model, full))
+    mujoco.mj_resetData(model, data)
+    data.qpos[:] = sch.qpos0[k]
+    mujoco.mj_getState(model, data, state, full)
+    total = int(sch.n_steps[k])
+    for s0 in range(0, total, chunk):
+        steps = s0 + np.arange(min(chunk, total - s0))
+        ref = reference_np(sch, k, steps, s.timestep_s, _lead(s))
+        st, _ = mujoco_chunk(model, data, state, np.concatenate(ref, axis=-1).astype(float))
+        state = st[-1].copy()
+        yield s0, st
+
+
 def _run_c(
     sm: SimModel,
     sch: Schedule,
@@ -375,13 +415,7 @@ def _run_c(
             st = np.zeros((b, chunk, nstate))
             sens = np.zeros((b, chunk, models[0].nsensordata))
             for k in range(b):
-                mujoco.mj_setState(models[k], data, state[k], full)
-                data.qacc_warmstart[:] = 0.0
-                for j in range(chunk):
-                    mujoco.mj_setState(models[k], data, control[k, j], spec)
-                    mujoco.mj_step(models[k], data)
-                    mujoco.mj_getState(models[k], data, st[k, j], full)
-                    sens[k, j] = data.sensordata
+                st[k], sens[k] = mujoco_chunk(models[k], data, state[k], control[k])
         state = st[:, -1].copy()
         acc = acc_fn(
             acc,

@@ -168,6 +168,7 @@ def _perception_kernels():
         import jax
 
         from jaxretrieve.perception import column_shadows_one, grid_counts
+
         _KERNELS["shadows"] = jax.jit(column_shadows_one, static_argnames=("settings",))
         _KERNELS["grid_counts"] = grid_counts
     return _KERNELS["shadows"], _KERNELS["grid_counts"]
@@ -843,10 +844,8 @@ def simulated_frames(
         sim_settings: `sim.SimSettings` (default `SimSettings()`).
     """
     mujoco = _import_mujoco()
-    import jax
-    import jax.numpy as jnp
 
-    from ._execute import _sched_arrays, reference, scene_model
+    from ._execute import scene_states
     from ._model import build_sim_model
     from ._schedule import Pick, make_schedule, picks_from_trajectories
 
@@ -860,34 +859,30 @@ def simulated_frames(
         robot_xy=tuple(scene.robot_xy),
     )
     sch = make_schedule(sm, [scene], [picks], [bool(picks)])
+    from ._execute import scene_model
+
     model = scene_model(sm, sch, 0)
-    data = mujoco.MjData(model)
-    mujoco.mj_resetData(model, data)
-    data.qpos[:] = sch.qpos0[0]
     dt = float(model.opt.timestep)
     n_steps = int(sch.n_steps[0])
-    sc = jax.tree_util.tree_map(lambda a: a[0], _sched_arrays(sch))
-    steps = jnp.arange(n_steps, dtype=jnp.int32)
-    ctrl, eq = jax.jit(jax.vmap(lambda i: reference(sc, i, dt)))(steps)
-    control = np.concatenate([np.asarray(ctrl, float), np.asarray(eq, float)], axis=1)
-    spec = mujoco.mjtState.mjSTATE_CTRL | mujoco.mjtState.mjSTATE_EQ_ACTIVE
+    qadr = mujoco.mj_stateSize(model, mujoco.mjtState.mjSTATE_TIME)
+    nq = model.nq
     stride = max(1, int(round(playback_speed / (fps * dt))))
     grip_on, release = sch.grip_on[0], sch.release[0]
     order = [int(p.obj) for p in picks]
-    qs, labels, kept = [data.qpos.copy()], ["start"], [0]
-    for j in range(n_steps):
-        mujoco.mj_setState(model, data, control[j], spec)
-        mujoco.mj_step(model, data)
-        if (j + 1) % stride == 0 or j + 1 == n_steps:
-            qs.append(data.qpos.copy())
-            kept.append(j + 1)
-            label = "settling"
-            for k, o in enumerate(order):
-                if j + 1 >= grip_on[o] and j + 1 < release[o]:
-                    label = f"pick {k + 1} of {len(order)}: object {o}, held"
-                elif j + 1 >= sch.pick_start[0][k] and j + 1 < grip_on[o]:
-                    label = f"pick {k + 1} of {len(order)}: object {o}, approach"
-            labels.append(label)
+    qs, labels, kept = [sch.qpos0[0].copy()], ["start"], [0]
+    for s0, states in scene_states(sm, sch, 0):  # the executor's own "mujoco" engine steps
+        for i in range(len(states)):
+            j = s0 + i
+            if (j + 1) % stride == 0 or j + 1 == n_steps:
+                qs.append(states[i, qadr : qadr + nq].copy())
+                kept.append(j + 1)
+                label = "settling"
+                for k, o in enumerate(order):
+                    if j + 1 >= grip_on[o] and j + 1 < release[o]:
+                        label = f"pick {k + 1} of {len(order)}: object {o}, held"
+                    elif j + 1 >= sch.pick_start[0][k] and j + 1 < grip_on[o]:
+                        label = f"pick {k + 1} of {len(order)}: object {o}, approach"
+                labels.append(label)
     lift = None
     if order:
         last = order[-1]
