@@ -540,36 +540,29 @@ def _t3_estimate(row, field: str) -> Estimate:
 
 
 def _table3_claims() -> list[Claim]:
-    def time_red(base):
+    def vs_base(base, field, col, kind):
+        """Proposed vs `base` on Table III field `field` (the paper's mean, sd at `col`)."""
+
         def check(_get, t3):
             a, b = _t3_row(t3, "proposed"), _t3_row(t3, base)
             if a is None or b is None:
                 return Check(None)
             pa, pb = PAPER_TABLE_III["proposed"], PAPER_TABLE_III[base]
             return reduction_check(
-                _t3_estimate(a, "total_time_s"),
-                _t3_estimate(b, "total_time_s"),
-                Estimate(pa[0], pa[1], round(PAPER_N_SIM * pa[4] / 100)),
-                Estimate(pb[0], pb[1], round(PAPER_N_SIM * pb[4] / 100)),
+                _t3_estimate(a, field),
+                _t3_estimate(b, field),
+                Estimate(pa[col], pa[col + 1], round(PAPER_N_SIM * pa[4] / 100)),
+                Estimate(pb[col], pb[col + 1], round(PAPER_N_SIM * pb[4] / 100)),
+                kind=kind,
             )
 
         return check
+
+    def time_red(base):
+        return vs_base(base, "total_time_s", 0, "reduction")
 
     def obj_diff(base):
-        def check(_get, t3):
-            a, b = _t3_row(t3, "proposed"), _t3_row(t3, base)
-            if a is None or b is None:
-                return Check(None)
-            pa, pb = PAPER_TABLE_III["proposed"], PAPER_TABLE_III[base]
-            return reduction_check(
-                _t3_estimate(a, "relocated"),
-                _t3_estimate(b, "relocated"),
-                Estimate(pa[2], pa[3], round(PAPER_N_SIM * pa[4] / 100)),
-                Estimate(pb[2], pb[3], round(PAPER_N_SIM * pb[4] / 100)),
-                kind="difference",
-            )
-
-        return check
+        return vs_base(base, "relocated", 2, "difference")
 
     def succ(planner):
         def check(_get, t3):
