@@ -128,6 +128,23 @@ def test_planar_oracle_and_fallback_never_fire_with_a_path():
     assert fired > 0  # the case occurs in these scenes
 
 
+def test_fallback_goes_on_when_the_target_motion_fails():
+    """A reachable target whose motion fails does not end the fallback: the other reachable
+    objects are tried next (here the target's motion works only once object 1 is gone)."""
+    at_wall = {c[0]: c[1] for c in _hand_built()}["at_wall"]
+    calls: list[int] = []
+
+    def oracle(state, obj):
+        calls.append(obj)
+        return obj != 0 or not state.present[1]
+
+    settings = jr.PlannerSettings(tgraph=jr.TGraphSettings("swept"), fallback="motion")
+    r = jr.plan_scene(at_wall, settings, oracle)
+    assert r.success and r.executed == [1, 0], (r.executed, r.reason)
+    assert calls == [0, 1, 0]
+    assert [e.kind for e in r.events].count("fallback") == 2
+
+
 def test_planar_oracle_is_deterministic_and_counts():
     scene = _hand_built()[1][1]
     oracle = PlanarOracle(PlanarSettings())

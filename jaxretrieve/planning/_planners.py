@@ -347,19 +347,27 @@ def _fallback_pick(run: _Run) -> int | None:
     model = run.model()
     reach = np.asarray(j_planar_reachable_one(run.shelf, run.xy, run.radius, model, ps))
     m = run.xy.shape[0]
-    if reach[run.target]:
-        order = [run.target]
-    else:
-        arrays = (run.shelf, run.robot, run.xy, run.radius)
-        ranked = rollout_order(
-            arrays, model, run.target, np.zeros(m, bool), run.tg, m, reach, keep_failed=True
-        )
-        order = [o for o, _ in ranked]
-    for o in order:
-        if run.out_of_time():
-            return None
+
+    def pick(o: int) -> bool:
         if run.try_pick(o):
             run.events.append(Event("fallback", (o,)))
+            return True
+        return False
+
+    # The target first. The others are ranked only when the target is unreachable or its
+    # motion fails: a target the motion layer rejects must not end the run while other
+    # reachable objects remain.
+    if reach[run.target] and not run.out_of_time() and pick(run.target):
+        return run.target
+    others = reach & (np.arange(m) != run.target)
+    if not others.any():
+        return None
+    arrays = (run.shelf, run.robot, run.xy, run.radius)
+    zero = np.zeros(m, bool)
+    for o, _ in rollout_order(arrays, model, run.target, zero, run.tg, m, others, keep_failed=True):
+        if run.out_of_time():
+            return None
+        if pick(o):
             return o
     return None
 
