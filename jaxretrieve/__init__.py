@@ -7,6 +7,7 @@ extra) imports mujoco, ompl and mink. Layers: docs/architecture.md.
 """
 
 from . import dataset as dataset  # the `jaxretrieve.dataset` namespace (generate/load/verify)
+from ._util import MissingExtraError as MissingExtraError
 from ._version import __version__ as __version__
 from .datasets._dataset import DATASET_FORMAT as DATASET_FORMAT
 from .datasets._dataset import GenerateSpec as GenerateSpec
@@ -77,6 +78,7 @@ __all__ = [
     "planar_reachable",
     "MIN_RELOCATIONS_FORMAT",
     "MinRelocResult",
+    "MissingExtraError",
     "PlanarOracle",
     "min_relocations",
     "optimality_gaps",

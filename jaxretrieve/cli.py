@@ -287,8 +287,7 @@ def _build_parser() -> argparse.ArgumentParser:
         "--planner",
         default=_PS.planner,
         choices=PLANNERS + EXTRA_PLANNERS,
-        help="the paper's planner, a baseline (Cases I and II only) or 'rollout' "
-        "(docs/optimal.md)",
+        help="the paper's planner, a baseline (Cases I and II only) or 'rollout' (docs/optimal.md)",
     )
     pl.add_argument(
         "--replan",

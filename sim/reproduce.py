@@ -102,7 +102,7 @@ def table3_from_sim(config, log: Callable[[str], None]) -> tuple[list[dict] | No
 
 def run(args: argparse.Namespace) -> int:
     """Runs the report; user errors raise ValueError (the CLI prints one line, exit 2)."""
-    from jaxretrieve.experiments._report import FULL, QUICK, check_out_dir, run_report
+    from jaxretrieve.experiments import FULL, QUICK, check_out_dir, run_report
 
     check_out_dir(args.out)
     config = QUICK if args.quick else FULL
@@ -144,7 +144,7 @@ def add_reproduce_command(subparsers) -> None:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """`python -m sim.reproduce [--quick] --out DIR`."""
-    from jaxretrieve._util import MissingExtraError
+    from jaxretrieve import MissingExtraError
 
     p = argparse.ArgumentParser(prog="python -m sim.reproduce")
     _add_arguments(p)

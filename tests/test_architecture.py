@@ -74,6 +74,20 @@ def test_layers_import_only_layers_below():
             assert "jaxretrieve.reference" not in _imports(path), path
 
 
+def test_sim_uses_only_public_jaxretrieve_names():
+    """`sim/` sits on top of `jaxretrieve` as any user would: no private module of it."""
+    for path in (PACKAGE.parent / "sim").glob("*.py"):
+        for node in ast.walk(ast.parse(path.read_text())):
+            names = []
+            if isinstance(node, ast.ImportFrom) and not node.level and node.module:
+                names = [node.module]
+            elif isinstance(node, ast.Import):
+                names = [a.name for a in node.names]
+            for mod in names:
+                if mod.startswith("jaxretrieve"):
+                    assert not any(p.startswith("_") for p in mod.split(".")), (path.name, mod)
+
+
 def test_settings_tree():
     """`TGraphSettings` is the one home of the T-graph defaults; `PlannerSettings` nests it."""
     s = jr.PlannerSettings(planner="proposed", case="II", replan="on_change")

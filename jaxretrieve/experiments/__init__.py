@@ -1,6 +1,8 @@
 """Experiments (DESIGN.md "datasets, benchmarks, reproduction report"): the paper's Tables I-II
 at task level (`run_task_level_experiment`, core) and with motion planning
-(`run_tamp_experiment`, `format_tamp_table`: need the 'motion' extra, imported on first use)."""
+(`run_tamp_experiment`, `format_tamp_table`: need the 'motion' extra, imported on first use), and
+the reproduction report (`run_report` with a `ReportConfig`, `FULL` or `QUICK`; `check_out_dir`),
+which `jaxretrieve reproduce` (the sim package) drives; imported on first use."""
 
 from ._gaps import GAPS_FORMAT as GAPS_FORMAT
 from ._gaps import optimality_gaps as optimality_gaps
@@ -12,10 +14,17 @@ from ._task_level import format_table as format_table
 from ._task_level import run_task_level_experiment as run_task_level_experiment
 
 _TAMP_NAMES = ("TIMING_FIELDS", "format_tamp_table", "run_tamp_experiment")
+_REPORT_NAMES = ("FULL", "QUICK", "REPORT_FORMAT", "ReportConfig", "check_out_dir", "run_report")
 
 __all__ = [
+    "FULL",
     "GAPS_FORMAT",
+    "QUICK",
+    "REPORT_FORMAT",
+    "ReportConfig",
+    "check_out_dir",
     "optimality_gaps",
+    "run_report",
     "EXPERIMENT_FORMAT",
     "PAPER_TABLE",
     "PAPER_TABLE_III",
@@ -33,4 +42,8 @@ def __getattr__(name: str):
         from . import _tamp
 
         return getattr(_tamp, name)
+    if name in _REPORT_NAMES:
+        from . import _report
+
+        return getattr(_report, name)
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

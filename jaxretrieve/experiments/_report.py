@@ -51,6 +51,7 @@ __all__ = [
     "Claim",
     "ReportConfig",
     "Setting",
+    "check_out_dir",
     "classify_failure",
     "evaluate_columns",
     "format_claims_table",
