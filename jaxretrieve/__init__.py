@@ -35,6 +35,7 @@ from .perception import revealed_volume as revealed_volume
 from .perception import seen as seen
 from .perception import visibility as visibility
 from .planning import CASES as CASES
+from .planning import FALLBACKS as FALLBACKS
 from .planning import MIN_RELOCATIONS_FORMAT as MIN_RELOCATIONS_FORMAT
 from .planning import PLANNERS as PLANNERS
 from .planning import REPLAN_MODES as REPLAN_MODES
@@ -88,6 +89,7 @@ __all__ = [
     "EXPERIMENT_FORMAT",
     "PAPER_TABLE",
     "PLANNERS",
+    "FALLBACKS",
     "REPLAN_MODES",
     "SCENE_FORMAT",
     "BatchPlanResult",

@@ -46,6 +46,7 @@ import time
 
 import numpy as np
 
+from jaxretrieve import FALLBACKS
 from jaxretrieve.cli import positive_int, seed
 
 __all__ = ["add_commands", "main", "SIMULATE_FORMAT"]
@@ -74,6 +75,14 @@ def add_commands(subparsers) -> None:
         choices=["mjx", "rollout", "mujoco"],
         help="default: rollout (MuJoCo's multithreaded C rollout) on a CPU, mjx on a GPU",
     )
+    s.add_argument(
+        "--fallback",
+        default="none",
+        choices=list(FALLBACKS),
+        help="proposed planner at a T-graph dead end: 'none' (Alg. 3 as written, as in the "
+        "paper's Table III) or 'motion' (try the planar-reachable objects with the motion "
+        "layer, docs/optimal.md)",
+    )
     s.add_argument("--workers", type=positive_int, default=2, help="planning processes")
     s.add_argument("--batch-size", type=positive_int, default=64, help="scenes per sim call")
     s.add_argument("--threads", type=positive_int, default=None, help="rollout threads")
@@ -86,13 +95,13 @@ def add_commands(subparsers) -> None:
 # -- planning ------------------------------------------------------------------------------------
 def _plan_job(job: tuple) -> dict:
     """Plans one instance (in a worker process); returns plain data (no mujoco objects)."""
-    seed, n, k, planner, case = job
+    seed, n, k, planner, case, fallback = job
     import jaxretrieve as jr
     from jaxretrieve.motion import instance_seed, plan_with_motion, set_ompl_log_level
 
     set_ompl_log_level("error")
     scene = jr.sample_scenes(seed, 1, n, start_index=k)
-    settings = jr.PlannerSettings(planner=planner, case=case)
+    settings = jr.PlannerSettings(planner=planner, case=case, fallback=fallback)
     jr.plan_scene(scene, settings)  # compiles the task-level kernels outside the timing
     t0 = time.perf_counter()
     result, trajectories = plan_with_motion(scene, settings, seed=instance_seed(seed, n, k))
@@ -267,7 +276,7 @@ def run_simulate(args) -> int:
     if args.case == "III" and set(args.planners) - {"proposed"}:
         raise ValueError("Case III runs only the proposed planner (--planners proposed)")
     jobs = [
-        (args.seed, args.n_objects, k, p, args.case)
+        (args.seed, args.n_objects, k, p, args.case, args.fallback)
         for p in args.planners
         for k in range(args.instances)
     ]
@@ -308,6 +317,7 @@ def run_simulate(args) -> int:
                 "case": args.case,
                 "seed": args.seed,
                 "planners": list(args.planners),
+                "fallback": args.fallback,
                 "engine": out.engine,
                 "batch_size": args.batch_size,
             },

@@ -30,10 +30,13 @@ SIMULATE_FORMAT = "jaxretrieve.simulate/1"
 
 
 def _simulate_plugin():
-    """`sim.cli.add_commands` (adds `simulate`), or None when this build has no executor."""
+    """`sim.cli.add_commands` (adds `simulate`), or None when the 'sim' extra is missing (any
+    other import error is a bug and propagates)."""
+    from jaxretrieve import MissingExtraError
+
     try:
         from .cli import add_commands
-    except ImportError:
+    except MissingExtraError:
         return None
     return add_commands
 
@@ -71,7 +74,7 @@ def table3_from_sim(config, log: Callable[[str], None]) -> tuple[list[dict] | No
     when this build has no executor."""
     add = _simulate_plugin()
     if add is None:
-        return None, "the `simulate` command of sim/ (issue 10) is not in this build"
+        return None, "the 'sim' extra (MuJoCo) is not installed"
     parser = argparse.ArgumentParser(prog="simulate")
     add(parser.add_subparsers(dest="command"))
     with tempfile.TemporaryDirectory() as tmp:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import argparse
 import json
 
 import mujoco
@@ -352,3 +353,17 @@ def test_dataset_replay_writes_a_new_file_set(tmp_path):
     executed = t.column("proposed_I_executed_success").to_pylist()
     assert all(p or not e for p, e in zip(planned, executed, strict=True))
     assert "proposed_I" in out["text"]
+
+
+@pytest.mark.slow
+def test_simulate_fallback_option_plans_past_a_dead_end():
+    """`simulate --fallback motion` reaches the planner: seed 0, N = 20, instance 4 dead-ends in
+    Alg. 3 as written (no relocation) and is solved with the fallback."""
+    none = cli._plan_job((0, 20, 4, "proposed", "I", "none"))
+    motion = cli._plan_job((0, 20, 4, "proposed", "I", "motion"))
+    assert not none["success"] and none["reason"].startswith("no path")
+    assert motion["success"] and len(motion["picks"]) == motion["n_relocated"] >= 1
+    p = argparse.ArgumentParser()
+    cli.add_commands(p.add_subparsers())
+    assert p.parse_args(["simulate"]).fallback == "none"
+    assert p.parse_args(["simulate", "--fallback", "motion"]).fallback == "motion"

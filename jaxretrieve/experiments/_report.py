@@ -1868,7 +1868,7 @@ def _findings(index: CellIndex, counts: dict, table3: list[dict] | None, evaluat
             "RRTConnect queries run in C++ (OMPL) with MuJoCo collision checks."
         )
     if table3 is None:
-        out.append("Table III was not run (no `sim/` executor in this build).")
+        out.append("Table III was not run (see its section for why).")
     return out
 
 
@@ -2156,7 +2156,7 @@ def run_report(
     gaps: list[dict] = []
     oracle = optimal_oracle()
     if oracle is None:
-        doc["optimal_note"] = "the exact-minimum oracle (issue 13, item 1) is not in this build"
+        doc["optimal_note"] = "the exact-minimum oracle is not available"
     else:
         gaps, doc["optimal_note"] = _optimality(oracle, config, index, log)
 

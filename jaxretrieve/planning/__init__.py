@@ -21,6 +21,7 @@ from ._relocpath import RelocPathResult as RelocPathResult
 from ._relocpath import reloc_path_nx as reloc_path_nx
 from ._relocpath import relocpath as relocpath
 from ._settings import CASES as CASES
+from ._settings import FALLBACKS as FALLBACKS
 from ._settings import PLANNERS as PLANNERS
 from ._settings import REPLAN_MODES as REPLAN_MODES
 from ._settings import VOLUME_METRICS as VOLUME_METRICS
@@ -41,6 +42,7 @@ __all__ = [
     "min_relocations",
     "CASES",
     "PLANNERS",
+    "FALLBACKS",
     "REPLAN_MODES",
     "VOLUME_METRICS",
     "BatchPlanResult",
