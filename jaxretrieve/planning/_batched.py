@@ -405,9 +405,11 @@ def _run_slots(
 SHORT_PATH: dict[str, bool] = {}
 """Per JAX backend (default False): whether the refilling scheduler plans a pick from the robot
 and target rows alone where that is exact (`short_path_one`) and builds the whole graph only for
-the other lanes. Same plans either way (tests). On this project's 2-core CPU it gave no gain
-(the two rows cost about half a graph there, not the fifth their cone-test count suggests);
-not yet timed on a GPU."""
+the other lanes. Same plans either way (tests, on the CPU). On this project's 2-core CPU it
+gives no consistent gain (the two rows cost about half a graph there, not the fifth their
+cone-test count suggests); on one H100 it is 1.31-1.43x (Cases I-III, N = 20, B = 2^20,
+docs/performance.md), left off there until plan identity is checked on a GPU: pass
+`plan_batch(..., short_path=True)` to use it."""
 
 
 def short_path_default() -> bool:
