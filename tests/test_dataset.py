@@ -247,6 +247,7 @@ def test_ray_matches_local_bit_for_bit(local150, tmp_path):
     assert_same_bytes(out, local150)
 
 
+@pytest.mark.slow  # default tier's time budget; CI runs it in the slow tier
 def test_kill_and_resume_gives_identical_files(tmp_path):
     argv = [
         "generate",
@@ -675,6 +676,7 @@ def test_devices_argument(tmp_path):
     assert not (tmp_path / "a").exists() and not (tmp_path / "b").exists()
 
 
+@pytest.mark.slow  # default tier's time budget; CI runs it in the slow tier
 def test_crowded_distribution_fails_with_the_sampler_message(tmp_path):
     # 12 objects of 5-6 cm do not fit a 20 cm x 15 cm shelf: the sharded sampler's failure
     # is reported with sample_scenes' message, and no shard is written.
@@ -709,6 +711,7 @@ def test_motion_ompl_shards_independent_of_workers(tmp_path):
         assert f.read_bytes() == (tmp_path / "w2" / "data" / f.name).read_bytes(), f.name
 
 
+@pytest.mark.slow  # default tier's time budget; CI runs it in the slow tier
 def test_motion_ompl_rows_trajectories(tmp_path):
     """--motion ompl: run columns from plan_with_motion (same motion seed as the experiment),
     one trajectory per pick."""
