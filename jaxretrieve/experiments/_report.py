@@ -142,6 +142,15 @@ class Estimate:
             return math.nan
         return (self.sd or 0.0) / math.sqrt(self.n)
 
+    @classmethod
+    def of(cls, x: np.ndarray) -> Estimate:
+        """Mean, sample sd (ddof 1) and size of the values `x` (None where undefined)."""
+        return cls(
+            float(x.mean()) if x.size else None,
+            float(x.std(ddof=1)) if x.size > 1 else None,
+            int(x.size),
+        )
+
 
 @dataclasses.dataclass(frozen=True)
 class Check:
@@ -283,33 +292,18 @@ class Cell:
         return int(self.success.sum())
 
     def relocated(self) -> Estimate:
-        k = self.n_relocated[self.success]
-        return Estimate(
-            float(k.mean()) if k.size else None,
-            float(k.std(ddof=1)) if k.size > 1 else None,
-            int(k.size),
-        )
+        return Estimate.of(self.n_relocated[self.success])
 
     def total_time(self) -> Estimate:
         if self.time_s is None:
             return Estimate(None, None, 0)
-        t = self.time_s[self.success]
-        return Estimate(
-            float(t.mean()) if t.size else None,
-            float(t.std(ddof=1)) if t.size > 1 else None,
-            int(t.size),
-        )
+        return Estimate.of(self.time_s[self.success])
 
     def time_per_action(self) -> Estimate:
         if self.time_s is None:
             return Estimate(None, None, 0)
         ok = self.success & (self.n_relocated > 0)
-        t = self.time_s[ok] / self.n_relocated[ok]
-        return Estimate(
-            float(t.mean()) if t.size else None,
-            float(t.std(ddof=1)) if t.size > 1 else None,
-            int(t.size),
-        )
+        return Estimate.of(self.time_s[ok] / self.n_relocated[ok])
 
     def summary(self) -> dict:
         rel, tt, tpa = self.relocated(), self.total_time(), self.time_per_action()
