@@ -301,13 +301,9 @@ def _base_planner(run: _Run, initial: list[int] | None) -> PlanResult:
         initial = list(path)
     while True:
         if not path:
-            if run.settings.fallback != "motion":
-                return run.result(False, initial, "no path to the target in the T-graph")
-            o = _fallback_pick(run)
-            if o is None:
-                return run.result(
-                    False, initial, "no path to the target in the T-graph; fallback found no pick"
-                )
+            o = _at_dead_end(run, initial, "no path to the target in the T-graph")
+            if isinstance(o, PlanResult):
+                return o
             if o == run.target:
                 return run.result(True, initial)
             run.sense()
@@ -332,6 +328,17 @@ def _base_planner(run: _Run, initial: list[int] | None) -> PlanResult:
             cut[o] = True  # Alg. 3 line 11: drop the edge (v_R, v_o)
             _, path = run.graph_path(cut)
             run.events.append(Event("replanned", tuple(path)))
+
+
+def _at_dead_end(run: _Run, initial: list[int], reason: str) -> int | PlanResult:
+    """The planner has no T-graph pick: the fallback's pick (already removed), or the failed
+    result saying `reason` (Alg. 3 as written, or a fallback that found nothing)."""
+    if run.settings.fallback != "motion":
+        return run.result(False, initial, reason)
+    o = _fallback_pick(run)
+    if o is None:
+        return run.result(False, initial, f"{reason}; fallback found no pick")
+    return o
 
 
 def _fallback_pick(run: _Run) -> int | None:
@@ -387,13 +394,9 @@ def _rollout_planner(run: _Run) -> PlanResult:
         if run.out_of_time():
             return run.result(False, initial, "time limit")
         if not ranked:
-            if run.settings.fallback != "motion":
-                return run.result(False, initial, "no rollout reaches the target in the T-graph")
-            o = _fallback_pick(run)
-            if o is None:
-                return run.result(
-                    False, initial, "no rollout reaches the target; fallback found no pick"
-                )
+            o = _at_dead_end(run, initial, "no rollout reaches the target in the T-graph")
+            if isinstance(o, PlanResult):
+                return o
         else:
             o = ranked[0][0]
             if not run.try_pick(o):
