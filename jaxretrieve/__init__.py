@@ -8,6 +8,7 @@ extra) imports mujoco, ompl and mink. Layers: docs/architecture.md.
 
 from . import dataset as dataset  # the `jaxretrieve.dataset` namespace (generate/load/verify)
 from ._util import MissingExtraError as MissingExtraError
+from ._util import atomic_write as atomic_write
 from ._version import __version__ as __version__
 from .datasets._dataset import DATASET_FORMAT as DATASET_FORMAT
 from .datasets._dataset import GenerateSpec as GenerateSpec
@@ -106,6 +107,7 @@ __all__ = [
     "TGraphSettings",
     "WorldState",
     "always_feasible",
+    "atomic_write",
     "authors_volume_score",
     "batch_tgraph_settings",
     "default_slots",

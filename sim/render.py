@@ -121,27 +121,13 @@ _WALL_DRAW_M = 0.02
 
 
 def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> None:
-    """Writes `data` to `path` atomically: a temporary file in the same folder, fsync, rename."""
+    """Writes `data` to `path` atomically (`jaxretrieve.atomic_write`: a temporary file in the
+    same folder, fsync, rename); a missing folder is a ValueError naming it."""
     path = Path(path)
     parent = path.parent if str(path.parent) else Path(".")
     if not parent.is_dir():
         raise ValueError(f"{path}: folder {parent} does not exist")
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=parent)
-    try:
-        umask = os.umask(0)
-        os.umask(umask)
-        os.fchmod(fd, 0o666 & ~umask)
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except FileNotFoundError:
-            pass
-        raise
+    jr.atomic_write(path, [data])
 
 
 def _check_out(path: Any, suffix: str, name: str) -> Path:
