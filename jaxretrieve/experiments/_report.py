@@ -991,25 +991,6 @@ def _cells_of(case: str, on_change: bool = True) -> list[tuple[str, str]]:
     return out
 
 
-def planar_oracle():
-    """(PlanarOracle, PlanarSettings): the planar task-level oracle (issue 13, item 2)."""
-    return PlanarOracle, PlanarSettings
-
-
-def planar_oracle_available() -> bool:
-    """True when the planner library offers the planar task-level oracle."""
-    return planar_oracle() is not None
-
-
-def rollout_available() -> bool:
-    """True when the planner library has the rollout planner (issue 13, item 4)."""
-    try:
-        planner_settings(TGraphSettings.robot_size, TGraphSettings.safety_margin, planner="rollout")
-    except (ValueError, TypeError):
-        return False
-    return True
-
-
 def planner_settings(robot_size: float, safety_margin: float, **kw):
     """`PlannerSettings` with the T-graph's r_r and r_s (`TGraphSettings`)."""
     kw["tgraph"] = TGraphSettings(robot_size=robot_size, safety_margin=safety_margin)
@@ -1043,7 +1024,7 @@ def run_task_level(
         known3 = np.asarray(initial_known(scenes, "III"))[rows, target]
         for case in cases:
             pairs = _cells_of(case, on_change)
-            if rollout_instances and case == "I" and rollout_available():
+            if rollout_instances and case == "I":
                 pairs.append(("rollout", "always"))
             for planner, replan in pairs:
                 s = _settings_for(setting, case, planner, replan)
@@ -1088,8 +1069,7 @@ def run_task_level_planar(
     """Task-level cells with the planar accessibility oracle (`plan_scene` scene by scene: a
     pick fails when the hand-with-object disk cannot reach the object), so the baselines'
     widening and Alg. 3's edge removal act at task level; failure reasons are the runs'."""
-    oracle_cls, planar_settings = planar_oracle()
-    ps = planar_settings(robot_size=setting.robot_size, safety_margin=setting.safety_margin)
+    ps = PlanarSettings(robot_size=setting.robot_size, safety_margin=setting.safety_margin)
     cells = []
     for n in n_objects:
         scenes = sample_scenes(seed, instances, n)
@@ -1097,7 +1077,7 @@ def run_task_level_planar(
             for planner, replan in _cells_of(case, on_change):
                 s = _settings_for(setting, case, planner, replan)
                 t0 = time.perf_counter()
-                runs = [plan_scene(scenes[i], s, oracle_cls(ps)) for i in range(instances)]
+                runs = [plan_scene(scenes[i], s, PlanarOracle(ps)) for i in range(instances)]
                 wall = time.perf_counter() - t0
                 failures = dict.fromkeys(FAILURE_KINDS, 0)
                 for r in runs:
@@ -1199,13 +1179,8 @@ def run_tamp(
 
 
 # ---------------------------------------------------------------------------------------------
-# Optimality gap (the exact minimum of issue 13, item 1, when the library has it)
+# Optimality gap over the exact minimum (`min_relocations`)
 # ---------------------------------------------------------------------------------------------
-
-
-def optimal_oracle():
-    """The exact-minimum function (`min_relocations`, issue 13, item 1)."""
-    return min_relocations
 
 
 def optimality_gap(
@@ -2103,9 +2078,6 @@ def run_report(
     cells: list[Cell] = []
     for key in config.settings:
         setting = SETTINGS[key]
-        if setting.oracle == "planar" and not planar_oracle_available():
-            doc["skipped"][key] = "the planar task-level oracle is not in this build"
-            continue
         log(f"reproduce: {setting.label}")
         ts = time.perf_counter()
         if setting.oracle == "planar":
@@ -2147,12 +2119,7 @@ def run_report(
         doc["settings"][key] = {**dataclasses.asdict(setting), "wall_s": time.perf_counter() - ts}
     index = CellIndex(cells)
 
-    gaps: list[dict] = []
-    oracle = optimal_oracle()
-    if oracle is None:
-        doc["optimal_note"] = "the exact-minimum oracle is not available"
-    else:
-        gaps, doc["optimal_note"] = _optimality(oracle, config, index, log)
+    gaps, doc["optimal_note"] = _optimality(min_relocations, config, index, log)
 
     table3, note = None, "no sim/ executor was given (`jaxretrieve reproduce` runs it via sim/)"
     if table3_provider is not None:
