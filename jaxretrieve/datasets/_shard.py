@@ -227,7 +227,9 @@ def _convert_batch(job, n: int, start: int, take: int, out, parts: dict[str, lis
         return time.perf_counter() - t_m
     for ((planner, case), _), res in zip(runs, results, strict=True):
         p = f"{planner}_{case}"
-        r = {k: np.asarray(v)[:take] for k, v in dataclasses.asdict(res).items()}
+        # Fields read directly: `dataclasses.asdict` deep-copies them on the device, an op queued
+        # behind the next batch's kernels, so the conversion would wait for them.
+        r = {f.name: np.asarray(getattr(res, f.name))[:take] for f in dataclasses.fields(res)}
         add(f"{p}_relocations", _ragged(r["executed"], r["n_executed"]))
         add(f"{p}_success", pa.array(r["success"].astype(bool)))
         add(f"{p}_n_relocated", pa.array(r["n_executed"].astype(np.int16)))

@@ -323,8 +323,10 @@ class SceneBatch:
         )
 
     def to_numpy(self) -> dict[str, np.ndarray]:
-        """All fields as host numpy arrays (one transfer)."""
-        return {k: np.asarray(v) for k, v in dataclasses.asdict(self).items()}
+        """All fields as host numpy arrays (one transfer; no device op: `dataclasses.asdict`
+        would deep-copy every field on the device first, queued behind whatever the device is
+        computing)."""
+        return {f.name: np.asarray(getattr(self, f.name)) for f in dataclasses.fields(self)}
 
     def scene(self, i: int) -> Scene:
         """Scene i as a host `Scene` (float64 copies of the float32 values, not re-validated)."""
