@@ -1,6 +1,7 @@
 """Dev benchmark: the two forms of the T-graph obstacle loop, side by side on one device.
 
     python -m bench.vfh_variants [--batch 262144] [--n-objects 20] [--rules vfh swept]
+        [--layouts reduce kmajor unrolled] [--out FILE.jsonl]
 
 For each rule, times the "reduce" form (a (pairs, obstacles) array reduced over the obstacles,
 the default) and the "unrolled" form (one pair per element, obstacles unrolled), checks that
@@ -20,6 +21,8 @@ import numpy as np
 import jaxretrieve as jr
 from jaxretrieve.geometry import _tgraph
 
+from ._common import machine_info, write_jsonl
+
 
 def main(argv=None) -> int:
     p = argparse.ArgumentParser()
@@ -27,6 +30,8 @@ def main(argv=None) -> int:
     p.add_argument("--n-objects", type=int, default=20)
     p.add_argument("--rules", nargs="+", default=["vfh", "swept"])
     p.add_argument("--repeats", type=int, default=10)
+    p.add_argument("--layouts", nargs="+", default=["reduce", "kmajor", "unrolled"])
+    p.add_argument("--out", default=None, help="append one JSON line per form to this file")
     args = p.parse_args(argv)
     batch = jr.sample_scenes(0, args.batch, args.n_objects)
     print(f"# {jax.devices()[0].device_kind} B={args.batch} N={args.n_objects}")
@@ -34,7 +39,7 @@ def main(argv=None) -> int:
         settings = dataclasses.replace(jr.TGraphSettings(rule).resolve(batch), chunk=0)
         one_rule = _tgraph._tgraph_vfh_one if rule == "vfh" else _tgraph._tgraph_swept_one
         ref = None
-        for layout in ("reduce", "unrolled"):
+        for layout in args.layouts:
 
             def one(sh, rb, xy, r, ok, layout=layout):
                 return one_rule(sh, rb, xy, r, ok, settings, layout=layout)
@@ -42,7 +47,9 @@ def main(argv=None) -> int:
             fn = jax.jit(
                 lambda b, one=one: jax.vmap(one)(b.shelf_size, b.robot_xy, b.xy, b.radius, b.valid)
             )
+            t_c = time.perf_counter()
             compiled = fn.lower(batch).compile()
+            compile_s = time.perf_counter() - t_c
             text = compiled.as_text()
             n_fusions = text.count("fusion(") if text else -1
             out = np.asarray(compiled(batch).block_until_ready())
@@ -53,11 +60,26 @@ def main(argv=None) -> int:
                 compiled(batch).block_until_ready()
                 ts.append(time.perf_counter() - t0)
             rate = args.batch / float(np.median(ts))
+            same = bool(np.array_equal(out, ref))
             print(
                 f"{rule:>5} layout={layout:8} {rate:12.0f} graphs/s fusions={n_fusions} "
-                f"same={np.array_equal(out, ref)}",
+                f"compile={compile_s:.1f}s same={same}",
                 flush=True,
             )
+            if args.out:
+                row = {
+                    "bench": "vfh_variants",
+                    "rule": rule,
+                    "layout": layout,
+                    "batch": args.batch,
+                    "n_objects": args.n_objects,
+                    "graphs_per_s": rate,
+                    "compile_s": compile_s,
+                    "n_fusions": n_fusions,
+                    "same_as_first": same,
+                    **machine_info(),
+                }
+                write_jsonl(args.out, [row])
     return 0
 
 

@@ -87,7 +87,9 @@ class TGraphSettings:
 
 KERNEL_LAYOUTS: dict[str, str] = {}
 """Form of the obstacle loop of both rules per JAX backend (default "reduce"): "reduce" builds
-the (pairs, obstacles) array and reduces it over the obstacles; "unrolled" keeps one pair per
+the (pairs, obstacles) array and reduces it over the obstacles ("kmajor": the same with the
+obstacle axis leading, `vfh` only; `swept`'s reduce form is already obstacle-major, so "kmajor"
+is "reduce" there); "unrolled" keeps one pair per
 element and unrolls the obstacles (no reduction; on this project's 2-core CPU 3-4x slower,
 not yet timed on a GPU). Both give the same bits (tests). `python -m bench.vfh_variants` times
 the forms on a device; set e.g. `KERNEL_LAYOUTS["gpu"] = "unrolled"` where it wins."""
@@ -244,11 +246,21 @@ def _vfh_free(
         return (blocked_lo != _ALL_LO) | (blocked_hi != _ALL_HI)
 
     # Per (s, t, k): bearing of k seen from s relative to s -> t, wrapped to half a turn, and
-    # the candidate indices it blocks, [lo, hi]; arrays (S, T, K).
-    ex = lambda a_sk: a_sk[:, None, :]  # noqa: E731
-    pair = lambda a_st: a_st[:, :, None]  # noqa: E731
-    k_of = obs_node[None, None, :]
-    t_of = dst_idx[None, :, None]
+    # the candidate indices it blocks, [lo, hi]; arrays (S, T, K), or (K, S, T) for "kmajor"
+    # (the obstacle axis leading: under vmap a reduction over a non-minor axis, which XLA's GPU
+    # backend emits as a per-thread loop over the obstacles).
+    if (layout or kernel_layout()) == "kmajor":
+        ex = lambda a_sk: a_sk.T[:, :, None]  # noqa: E731
+        pair = lambda a_st: a_st[None, :, :]  # noqa: E731
+        k_of = obs_node[:, None, None]
+        t_of = dst_idx[None, None, :]
+        k_axis = 0
+    else:
+        ex = lambda a_sk: a_sk[:, None, :]  # noqa: E731
+        pair = lambda a_st: a_st[:, :, None]  # noqa: E731
+        k_of = obs_node[None, None, :]
+        t_of = dst_idx[None, :, None]
+        k_axis = 2
     beta = ex(bearing_sk) - pair(heading_st)
     beta = jnp.where(beta > _TURN_STEPS / 2, beta - _TURN_STEPS, beta)
     beta = jnp.where(beta < -_TURN_STEPS / 2, beta + _TURN_STEPS, beta)
@@ -257,7 +269,7 @@ def _vfh_free(
     lo = jnp.where(considered, lo, N_DIRECTIONS).astype(jnp.int32)  # not considered: empty
     hi = jnp.clip(jnp.floor(beta + ex(hi_off)), -1, N_DIRECTIONS - 1).astype(jnp.int32)
     word_lo, word_hi = _range_words(lo, hi)
-    blocked_lo, blocked_hi = _or_reduce((word_lo, word_hi), 2)
+    blocked_lo, blocked_hi = _or_reduce((word_lo, word_hi), k_axis)
     return (blocked_lo != _ALL_LO) | (blocked_hi != _ALL_HI)
 
 
