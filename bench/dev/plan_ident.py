@@ -1,10 +1,12 @@
 """Dump or compare plan_batch results (executed, initial, success, ...) for identity checks.
 
-python plan_ident.py dump DIR B N      (any code version)
+python plan_ident.py dump DIR B N [SLOTS]     (any code version; PLAN_SHORT=0/1 forces
+                                              plan_batch's short_path, unset: the default)
 python plan_ident.py cmp DIR_A DIR_B
 """
 
 import dataclasses
+import os
 import sys
 import time
 
@@ -13,7 +15,7 @@ import numpy as np
 
 import jaxretrieve as jr
 
-SHORT = None
+SHORT = {"0": False, "1": True}.get(os.environ.get("PLAN_SHORT", ""))
 CFG = [
     ("proposed", "I", "always"),
     ("proposed", "II", "always"),
@@ -28,7 +30,8 @@ if sys.argv[1] == "dump":
         for sl in slots:
             s = jr.PlannerSettings(planner=planner, case=case, replan=rp)
             t0 = time.perf_counter()
-            r = jax.block_until_ready(jr.plan_batch(sc, s, slots=sl))
+            kw = {} if SHORT is None else {"short_path": SHORT}
+            r = jax.block_until_ready(jr.plan_batch(sc, s, slots=sl, **kw))
             dt = time.perf_counter() - t0
             np.savez(
                 f"{d}/{planner}_{case}_{rp}_{sl}_{n}.npz",
@@ -37,7 +40,6 @@ if sys.argv[1] == "dump":
             print(planner, case, rp, sl, n, f"{B / dt:.0f} scenes/s (incl. compile)", flush=True)
 else:
     import glob
-    import os
 
     bad = 0
     for f in sorted(glob.glob(sys.argv[2] + "/*.npz")):
