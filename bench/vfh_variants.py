@@ -3,7 +3,8 @@
     python -m bench.vfh_variants [--batch 262144] [--n-objects 20] [--rules vfh swept]
         [--layouts reduce kmajor unrolled] [--out FILE.jsonl]
 
-For each rule, times the "reduce" form (a (pairs, obstacles) array reduced over the obstacles,
+For each rule, times the "reduce" form (and "kmajor", its obstacle-major twin; "pallas", the
+`vfh` cone loop as a Pallas kernel, GPU only) (a (pairs, obstacles) array reduced over the obstacles,
 the default) and the "unrolled" form (one pair per element, obstacles unrolled), checks that
 they give the same bits and prints the number of fusions XLA emitted. Set
 `jaxretrieve.geometry._tgraph.KERNEL_LAYOUTS[backend]` to the faster one.
@@ -30,7 +31,7 @@ def main(argv=None) -> int:
     p.add_argument("--n-objects", type=int, default=20)
     p.add_argument("--rules", nargs="+", default=["vfh", "swept"])
     p.add_argument("--repeats", type=int, default=10)
-    p.add_argument("--layouts", nargs="+", default=["reduce", "kmajor", "unrolled"])
+    p.add_argument("--layouts", nargs="+", default=["reduce", "kmajor", "pallas", "unrolled"])
     p.add_argument("--out", default=None, help="append one JSON line per form to this file")
     args = p.parse_args(argv)
     batch = jr.sample_scenes(0, args.batch, args.n_objects)
@@ -40,13 +41,19 @@ def main(argv=None) -> int:
         one_rule = _tgraph._tgraph_vfh_one if rule == "vfh" else _tgraph._tgraph_swept_one
         ref = None
         for layout in args.layouts:
+            if layout == "pallas" and rule != "vfh":
+                continue
 
             def one(sh, rb, xy, r, ok, layout=layout):
                 return one_rule(sh, rb, xy, r, ok, settings, layout=layout)
 
-            fn = jax.jit(
-                lambda b, one=one: jax.vmap(one)(b.shelf_size, b.robot_xy, b.xy, b.radius, b.valid)
-            )
+            def fn(b, one=one, layout=layout):
+                a = (b.shelf_size, b.robot_xy, b.xy, b.radius, b.valid)
+                if layout == "pallas":  # batched, not per scene
+                    return _tgraph._tgraph_vfh_pallas(*a, settings)
+                return jax.vmap(one)(*a)
+
+            fn = jax.jit(fn)
             t_c = time.perf_counter()
             compiled = fn.lower(batch).compile()
             compile_s = time.perf_counter() - t_c

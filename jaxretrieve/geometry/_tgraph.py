@@ -169,26 +169,10 @@ def _or_reduce(words: tuple[jax.Array, jax.Array], axis: int):
     return jax.lax.reduce(words, (zero, zero), lambda a, b: (a[0] | b[0], a[1] | b[1]), (axis,))
 
 
-def _vfh_free(
-    shelf_size,
-    robot_xy,
-    xy,
-    radius,
-    valid,
-    settings: TGraphSettings,
-    src: np.ndarray,
-    dst: np.ndarray,
-    *,
-    layout: str | None = None,
-):
-    """(len(src), len(dst)) bool: some candidate direction of the `vfh` cone from node src[i]
-    towards node dst[j] is clear, for static node index lists `src`, `dst` (node M = robot).
-
-    Angles are in direction steps; per (source, goal, obstacle) the blocked candidates form an
-    index range turned into a 60-bit mask (two uint32 words), ORed over obstacles: `layout`
-    "reduce" (one fused variadic reduction over the trailing obstacle axis of (S, T, K)) or
-    "unrolled" ((S, T) with the K obstacles unrolled); None: `kernel_layout()`. Same bits.
-    Pairs with s == t or padded nodes are not masked here (see `_tgraph_vfh_one`).
+def _vfh_terms(shelf_size, robot_xy, xy, radius, valid, settings: TGraphSettings, src, dst):
+    """The per-(source, obstacle) and per-(source, goal) terms of the `vfh` rule, in direction
+    steps: bearing, lo / hi offsets of the blocked interval and distance (S, K); heading and
+    look-ahead d_max (S, T); the obstacles' node ids (K,) (-1: wall disk) and the goal ids (T,).
     """
     m = xy.shape[0]
     r_r, r_s = settings.robot_size, settings.safety_margin
@@ -222,6 +206,34 @@ def _vfh_free(
     heading_st = jnp.arctan2(e[..., 1], e[..., 0]) / _STEP_RAD
     d_max = d_st + r_r + r_s
 
+    return bearing_sk, lo_off, hi_off, d_sk, heading_st, d_max, obs_node, dst_idx
+
+
+def _vfh_free(
+    shelf_size,
+    robot_xy,
+    xy,
+    radius,
+    valid,
+    settings: TGraphSettings,
+    src: np.ndarray,
+    dst: np.ndarray,
+    *,
+    layout: str | None = None,
+):
+    """(len(src), len(dst)) bool: some candidate direction of the `vfh` cone from node src[i]
+    towards node dst[j] is clear, for static node index lists `src`, `dst` (node M = robot).
+
+    Angles are in direction steps; per (source, goal, obstacle) the blocked candidates form an
+    index range turned into a 60-bit mask (two uint32 words), ORed over obstacles: `layout`
+    "reduce" (one fused variadic reduction over the trailing obstacle axis of (S, T, K)) or
+    "unrolled" ((S, T) with the K obstacles unrolled); None: `kernel_layout()`. Same bits.
+    Pairs with s == t or padded nodes are not masked here (see `_tgraph_vfh_one`).
+    """
+    bearing_sk, lo_off, hi_off, d_sk, heading_st, d_max, obs_node, dst_idx = _vfh_terms(
+        shelf_size, robot_xy, xy, radius, valid, settings, src, dst
+    )
+
     if (layout or kernel_layout()) == "unrolled":
         # One (s, t) pair per element, obstacles unrolled: XLA emits one elementwise loop whose
         # every element ORs its K masks in registers (no reduction tree, no idle lanes, the
@@ -229,7 +241,7 @@ def _vfh_free(
         # operations as below, so the same bits.
         considered_t = obs_node[None, :] != dst_idx[:, None]  # (T, K)
         blocked_lo = blocked_hi = None
-        for k in range(obs_xy.shape[0]):
+        for k in range(obs_node.shape[0]):
             beta = bearing_sk[:, k : k + 1] - heading_st  # (S, T)
             beta = jnp.where(beta > _TURN_STEPS / 2, beta - _TURN_STEPS, beta)
             beta = jnp.where(beta < -_TURN_STEPS / 2, beta + _TURN_STEPS, beta)
@@ -402,6 +414,38 @@ def tgraph_one(shelf_size, robot_xy, xy, radius, valid, settings: TGraphSettings
     return one(shelf_size, robot_xy, xy, radius, valid, settings)
 
 
+def _tgraph_vfh_pallas(shelf_size, robot_xy, xy, radius, valid, settings, interpret=False):
+    """Adjacency (B, M+1, M+1) of a batch under the `vfh` rule, the cone loop in the Pallas
+    kernel of `_vfh_pallas` (the "pallas" layout; batched, not per scene)."""
+    from ._vfh_pallas import vfh_free_pallas
+
+    m = xy.shape[1]
+    every = np.arange(m + 1)
+
+    def terms(*a):
+        return _vfh_terms(*a, settings, every, every)[:6]
+
+    # Batch-last terms (S, K, B) / (S, T, B): one scene per GPU thread in the kernel.
+    t = jax.vmap(terms, out_axes=-1)(shelf_size, robot_xy, xy, radius, valid)
+    free = vfh_free_pallas(*t, m=m, turn=_TURN_STEPS, half_cone=_HALF_CONE_STEPS, interpret=interpret)
+    free = jnp.transpose(free, (2, 0, 1))  # (B, S, T)
+    node_ok = jnp.concatenate([valid, jnp.ones(valid.shape[:1] + (1,), bool)], axis=1)
+    pair_ok = node_ok[:, :, None] & node_ok[:, None, :] & ~jnp.eye(m + 1, dtype=bool)[None]
+    return free & jnp.swapaxes(free, 1, 2) & pair_ok
+
+
+def _map_batched(fn, args: tuple, chunk: int):
+    """`fn(*args)` of a batched `fn`, in `lax.map` steps of `chunk` items (the last step
+    padded with copies of the last item); `chunk <= 0`: one call."""
+    b = args[0].shape[0]
+    if chunk <= 0 or b <= chunk:
+        return fn(*args)
+    steps = -(-b // chunk)
+    idx = jnp.minimum(jnp.arange(steps * chunk), b - 1).reshape(steps, chunk)
+    out = jax.lax.map(lambda i: fn(*(a[i] for a in args)), idx)
+    return out.reshape((steps * chunk,) + out.shape[2:])[:b]
+
+
 @partial(jax.jit, static_argnames=("settings",))
 def tgraph_kernel(scenes: SceneBatch, settings: TGraphSettings) -> jax.Array:
     """Jitted batched T-graph, bool (B, M+1, M+1), for use inside other jitted code.
@@ -410,6 +454,8 @@ def tgraph_kernel(scenes: SceneBatch, settings: TGraphSettings) -> jax.Array:
     (for `vfh` it carries the static wall-disk counts). See `tgraph` for the convenience layer.
     """
     args = (scenes.shelf_size, scenes.robot_xy, scenes.xy, scenes.radius, scenes.valid)
+    if settings.edge_rule == "vfh" and kernel_layout() == "pallas":
+        return _map_batched(lambda *a: _tgraph_vfh_pallas(*a, settings), args, settings.chunk)
     return map_chunked(lambda *a: tgraph_one(*a, settings), args, settings.chunk)
 
 
