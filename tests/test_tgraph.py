@@ -321,3 +321,40 @@ def test_accessible_one_equals_the_robot_row(rule):
         m = sc.xy.shape[1]
         assert np.array_equal(np.asarray(acc), full[:, m, :m])
         assert full[:, m, :m].any()
+
+
+def _forms_case(rule, n, seed, b):
+    import dataclasses
+
+    sc = jr.sample_scenes(seed, b, n, max_objects=20)
+    s = dataclasses.replace(jr.TGraphSettings(rule).resolve(sc), chunk=0)
+    args = (sc.shelf_size, sc.robot_xy, sc.xy, sc.radius, sc.valid)
+    ref = np.asarray(jr.tgraph_kernel(sc, s))
+    assert ref.any()
+    return s, args, ref
+
+
+@pytest.mark.parametrize("rule", RULES)
+@pytest.mark.parametrize("layout", ["kmajor", "unrolled"])
+def test_every_obstacle_loop_form_gives_the_same_bits(rule, layout):
+    """The forms of `KERNEL_LAYOUTS` give the default form's edges bit for bit, padding
+    included: a backend may take any of them."""
+    from jaxretrieve.geometry import _tgraph as T
+
+    one = T._tgraph_vfh_one if rule == "vfh" else T._tgraph_swept_one
+    for n, seed, b in ((20, 22, 128), (14, 23, 64)):
+        s, args, ref = _forms_case(rule, n, seed, b)
+        got = jax.jit(jax.vmap(lambda *a: one(*a, s, layout=layout)))(*args)
+        assert np.array_equal(np.asarray(got), ref), (rule, n, layout)
+
+
+@pytest.mark.slow
+def test_pallas_vfh_kernel_gives_the_same_bits():
+    """The Pallas `vfh` kernel (run in Pallas' interpreter here) gives the default form's
+    edges bit for bit, padding included (on the GPU: bench/dev/gpu_tg.py)."""
+    from jaxretrieve.geometry import _tgraph as T
+
+    for n, seed, b in ((20, 22, 64), (14, 23, 64)):
+        s, args, ref = _forms_case("vfh", n, seed, b)
+        got = jax.jit(lambda *a: T._tgraph_vfh_pallas(*a, s, interpret=True))(*args)
+        assert np.array_equal(np.asarray(got), ref), n

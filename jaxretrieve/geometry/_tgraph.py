@@ -187,7 +187,7 @@ def _vfh_terms(shelf_size, robot_xy, xy, radius, valid, settings: TGraphSettings
     # Node id of each obstacle (-1 for wall disks): s and t are never their own obstacles.
     obs_node = jnp.concatenate([jnp.arange(m), jnp.full(wall_ok.shape, -1)])
     src_idx, dst_idx = jnp.asarray(src), jnp.asarray(dst)
-    src_xy, dst_xy = nodes[src_idx], nodes[dst_idx]
+    src_xy = nodes[src_idx]
 
     # Per (source, obstacle): distance, bearing and blocked half-width, in direction steps.
     v = obs_xy[None, :, :] - src_xy[:, None, :]  # (S, K, 2)
@@ -200,10 +200,16 @@ def _vfh_terms(shelf_size, robot_xy, xy, radius, valid, settings: TGraphSettings
     lo_off = _HALF_CONE_STEPS - half_sk  # (S, K)
     hi_off = _HALF_CONE_STEPS + half_sk
 
-    # Per pair (s, t): heading (steps) and look-ahead distance d_max.
-    e = dst_xy[None, :, :] - src_xy[:, None, :]  # (S, T, 2)
-    d_st = jnp.sqrt(e[..., 0] ** 2 + e[..., 1] ** 2)
-    heading_st = jnp.arctan2(e[..., 1], e[..., 0]) / _STEP_RAD
+    # Per pair (s, t): heading (steps) and look-ahead distance d_max. A goal that is object k
+    # is obstacle k: its heading and distance are bearing_sk[:, k] and d_sk[:, k] (the same
+    # float operations on the same vector), so only the robot goal's are computed.
+    e = robot_xy[None, :] - src_xy  # (S, 2)
+    d_robot = jnp.sqrt(e[..., 0] ** 2 + e[..., 1] ** 2)
+    heading_robot = jnp.arctan2(e[..., 1], e[..., 0]) / _STEP_RAD
+    obj = jnp.minimum(dst_idx, m - 1)
+    to_robot = (dst_idx == m)[None, :]
+    d_st = jnp.where(to_robot, d_robot[:, None], d_sk[:, obj])
+    heading_st = jnp.where(to_robot, heading_robot[:, None], bearing_sk[:, obj])
     d_max = d_st + r_r + r_s
 
     return bearing_sk, lo_off, hi_off, d_sk, heading_st, d_max, obs_node, dst_idx
