@@ -73,6 +73,11 @@ def machine_info() -> dict:
         **git_state(Path(jaxretrieve.__file__).resolve().parent),
         "hostname": platform.node(),
         "time_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+        "kernel_choice": {
+            k: os.environ[v]
+            for k, v in (("layout", "BENCH_KERNEL_LAYOUT"), ("short_path", "BENCH_SHORT_PATH"))
+            if os.environ.get(v)
+        },
     }
 
 
