@@ -3,11 +3,11 @@
     python -m bench.vfh_variants [--batch 262144] [--n-objects 20] [--rules vfh swept]
         [--layouts reduce kmajor unrolled] [--out FILE.jsonl]
 
-For each rule, times the "reduce" form (and "kmajor", its obstacle-major twin; "pallas", the
-`vfh` cone loop as a Pallas kernel, GPU only) (a (pairs, obstacles) array reduced over the obstacles,
-the default) and the "unrolled" form (one pair per element, obstacles unrolled), checks that
-they give the same bits and prints the number of fusions XLA emitted. Set
-`jaxretrieve.geometry._tgraph.KERNEL_LAYOUTS[backend]` to the faster one.
+For each rule, times each form: "reduce" (a (pairs, obstacles) array reduced over the obstacles,
+the default), "kmajor" (the same, obstacle axis leading), "pallas" (the `vfh` cone loop as one
+Pallas kernel, batched; GPU) and "unrolled" (one pair per element, obstacles unrolled); checks
+that they give the first form's bits and prints the number of fusions XLA emitted. Set
+`jaxretrieve.geometry._tgraph.KERNEL_LAYOUTS[backend]` (or BENCH_KERNEL_LAYOUT) to the faster.
 """
 
 from __future__ import annotations

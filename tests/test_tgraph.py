@@ -344,7 +344,7 @@ def test_every_obstacle_loop_form_gives_the_same_bits(rule, layout):
     one = T._tgraph_vfh_one if rule == "vfh" else T._tgraph_swept_one
     for n, seed, b in ((20, 22, 128), (14, 23, 64)):
         s, args, ref = _forms_case(rule, n, seed, b)
-        got = jax.jit(jax.vmap(lambda *a: one(*a, s, layout=layout)))(*args)
+        got = jax.jit(jax.vmap(lambda *a, s=s: one(*a, s, layout=layout)))(*args)
         assert np.array_equal(np.asarray(got), ref), (rule, n, layout)
 
 
@@ -356,5 +356,5 @@ def test_pallas_vfh_kernel_gives_the_same_bits():
 
     for n, seed, b in ((20, 22, 64), (14, 23, 64)):
         s, args, ref = _forms_case("vfh", n, seed, b)
-        got = jax.jit(lambda *a: T._tgraph_vfh_pallas(*a, s, interpret=True))(*args)
+        got = jax.jit(lambda *a, s=s: T._tgraph_vfh_pallas(*a, s, interpret=True))(*args)
         assert np.array_equal(np.asarray(got), ref), n

@@ -72,12 +72,16 @@ def main() -> None:
         busy: dict = {}
         for name, _, a, b in EVENTS:
             busy[name] = busy.get(name, 0.0) + (b - a)
-        print(f"{tag}: wall {wall:.2f} s; busy " + ", ".join(f"{k} {v:.2f}" for k, v in busy.items()))
+        print(
+            f"{tag}: wall {wall:.2f} s; busy " + ", ".join(f"{k} {v:.2f}" for k, v in busy.items())
+        )
         result[tag] = {
             "wall_s": wall,
             "summary_wall_s": summary.wall_s,
             "busy_s": busy,
-            "events": [(nm, th, a - t0, b - t0) for nm, th, a, b in sorted(EVENTS, key=lambda e: e[2])],
+            "events": [
+                (nm, th, a - t0, b - t0) for nm, th, a, b in sorted(EVENTS, key=lambda e: e[2])
+            ],
             "sha256": sha,
         }
     for nm, th, a, b in result["warm"]["events"]:

@@ -433,7 +433,7 @@ def _tgraph_vfh_pallas(shelf_size, robot_xy, xy, radius, valid, settings, interp
 
     # Batch-last terms (S, K, B) / (S, T, B): one scene per GPU thread in the kernel.
     t = jax.vmap(terms, out_axes=-1)(shelf_size, robot_xy, xy, radius, valid)
-    free = vfh_free_pallas(*t, m=m, turn=_TURN_STEPS, half_cone=_HALF_CONE_STEPS, interpret=interpret)
+    free = vfh_free_pallas(*t, m=m, turn=_TURN_STEPS, interpret=interpret)
     free = jnp.transpose(free, (2, 0, 1))  # (B, S, T)
     node_ok = jnp.concatenate([valid, jnp.ones(valid.shape[:1] + (1,), bool)], axis=1)
     pair_ok = node_ok[:, :, None] & node_ok[:, None, :] & ~jnp.eye(m + 1, dtype=bool)[None]

@@ -32,16 +32,17 @@ _ALL_HI = np.uint32((1 << (N_DIRECTIONS - 32)) - 1)
 
 def _shl(s):
     """0xFFFFFFFF << s for s in [0, 32] (32 gives 0)."""
-    return jnp.where(s >= 32, jnp.uint32(0), jnp.left_shift(_ONES, jnp.minimum(s, 31).astype(jnp.uint32)))
+    shifted = jnp.left_shift(_ONES, jnp.minimum(s, 31).astype(jnp.uint32))
+    return jnp.where(s >= 32, jnp.uint32(0), shifted)
 
 
 def _shr(s):
     """0xFFFFFFFF >> s (logical) for s in [0, 32] (32 gives 0)."""
-    return jnp.where(s >= 32, jnp.uint32(0), jnp.right_shift(_ONES, jnp.minimum(s, 31).astype(jnp.uint32)))
+    shifted = jnp.right_shift(_ONES, jnp.minimum(s, 31).astype(jnp.uint32))
+    return jnp.where(s >= 32, jnp.uint32(0), shifted)
 
 
-def _kernel(bear_ref, lo_ref, hi_ref, dsk_ref, head_ref, dmax_ref, out_ref, *, k_n, m, t_n, turn, half_cone):
-    del half_cone
+def _kernel(bear_ref, lo_ref, hi_ref, dsk_ref, head_ref, dmax_ref, out_ref, *, k_n, m, t_n, turn):
     half_turn = turn / 2
 
     def body(k, words):
@@ -76,8 +77,10 @@ def _pow2(n: int) -> int:
     return 1 << max(0, int(n - 1).bit_length())
 
 
-@functools.partial(jax.jit, static_argnames=("m", "turn", "half_cone", "interpret"))
-def vfh_free_pallas(bear, lo_off, hi_off, d_sk, heading, d_max, *, m: int, turn: float, half_cone: float, interpret: bool = False):
+@functools.partial(jax.jit, static_argnames=("m", "turn", "interpret"))
+def vfh_free_pallas(
+    bear, lo_off, hi_off, d_sk, heading, d_max, *, m: int, turn: float, interpret: bool = False
+):
     """(S, T, B) bool "some direction is clear" of every (source, goal) of B scenes, from the
     terms laid out batch-last: bear, lo_off, hi_off, d_sk (S, K, B); heading, d_max (S, T, B).
     Sources and goals are all nodes (S = T = M + 1, node M the robot); obstacle k < M is object
@@ -96,7 +99,7 @@ def vfh_free_pallas(bear, lo_off, hi_off, d_sk, heading, d_max, *, m: int, turn:
     st = [pad(a, tp) for a in (heading, d_max)]
     spec_k = pl.BlockSpec((None, kp, BLOCK), lambda i, j: (i, 0, j))
     spec_t = pl.BlockSpec((None, tp, BLOCK), lambda i, j: (i, 0, j))
-    kernel = functools.partial(_kernel, k_n=k_n, m=m, t_n=t_n, turn=turn, half_cone=half_cone)
+    kernel = functools.partial(_kernel, k_n=k_n, m=m, t_n=t_n, turn=turn)
     params = {}
     if not interpret:
         from jax.experimental.pallas import triton as plt
