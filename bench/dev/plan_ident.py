@@ -1,7 +1,8 @@
 """Dump or compare plan_batch results (executed, initial, success, ...) for identity checks.
 
 python plan_ident.py dump DIR B N [SLOTS]     (any code version; PLAN_SHORT=0/1 forces
-                                              plan_batch's short_path, unset: the default)
+                                              plan_batch's short_path, unset: the default;
+                                              PLAN_CASES=I,III: only those cases, replan always)
 python plan_ident.py cmp DIR_A DIR_B
 """
 
@@ -22,6 +23,8 @@ CFG = [
     ("proposed", "III", "always"),
     ("proposed", "I", "on_change"),
 ]
+if os.environ.get("PLAN_CASES"):  # e.g. "I,III": only those cases' "always" runs
+    CFG = [("proposed", c, "always") for c in os.environ["PLAN_CASES"].split(",")]
 if sys.argv[1] == "dump":
     d, B, n = sys.argv[2], int(sys.argv[3]), int(sys.argv[4])
     slots = [int(x) for x in sys.argv[5].split(",")] if len(sys.argv) > 5 else [None]
