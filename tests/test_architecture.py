@@ -168,6 +168,7 @@ def test_version_needs_no_upward_import():
     assert mod.__version__ == jr.__version__
 
 
+@pytest.mark.slow
 def test_generate_takes_a_spec(tmp_path):
     """`generate` takes a frozen `GenerateSpec` (keywords replace its fields); bad specs and
     unknown keywords are refused before the folder is touched."""

@@ -147,6 +147,7 @@ def test_baselines_replan_wider_after_failures(planner):
     assert replans and len(replans[0].objects) >= len(r.initial_plan)
 
 
+@pytest.mark.slow
 def test_random_failure_oracle_is_seeded_and_resilience_holds():
     batch = jr.sample_scenes(3, 24, 16)
     settings = PlannerSettings()
@@ -185,6 +186,7 @@ def test_properties_on_random_scenes_40(case):
     _check_properties(batch, case, lambda s, i: plan_scene(batch[i], s))
 
 
+@pytest.mark.slow
 def test_removed_objects_were_accessible_when_removed():
     batch = jr.sample_scenes(5, 30, 20)
     for i in range(batch.batch_size):
@@ -199,6 +201,7 @@ def test_removed_objects_were_accessible_when_removed():
             present[o] = False
 
 
+@pytest.mark.slow
 def test_case_i_always_can_relocate_more_than_the_initial_path():
     """Alg. 3 as written rebuilds the graph: on some scenes it picks more than the first plan."""
     batch = jr.sample_scenes(0, 200, 20)
@@ -218,11 +221,16 @@ def _check_batched_equals_per_scene(batch, s, slots, per_scene):
         )
 
 
-# Default tier: every config on 8 refilled lanes for 16 scenes (the Case III search loads at most
-# 8 // 4 runs per iteration, so lanes are refilled), the one-lane-per-scene scheduler (0) on the
-# configs with the most machinery (Case III search, a baseline); `_48` (slow) runs both
+# Default tier: three configs on 8 refilled lanes for 16 scenes (the Case III search loads at
+# most 8 // 4 runs per iteration, so lanes are refilled), the one-lane-per-scene scheduler (0) on
+# the configs with the most machinery (Case III search, a baseline); `_48` (slow) runs both
 # schedulers on every config.
-SCHEDULER_CASES = [(*c, 8) for c in ALL_CONFIGS] + [
+SCHEDULER_CASES = [
+    (*c, 8)
+    for c in ALL_CONFIGS
+    if c
+    in (("proposed", "I", "always"), ("proposed", "III", "on_change"), ("distance", "II", "always"))
+] + [
     ("proposed", "III", "on_change", 0),
     ("vfh", "II", "always", 0),
 ]
@@ -342,6 +350,7 @@ def test_batched_step_events_equal_per_scene_40(planner, case, replan):
     _check_step_events(batch, s, lambda i: plan_scene(batch[i], s))
 
 
+@pytest.mark.slow
 def test_vfh_blockers_do_not_depend_on_the_static_width():
     """The per-scene VFH+ kernel runs with a bucketed static width (few compiles when the range
     widens); a wider static width must give the same blockers as the exact one."""

@@ -116,6 +116,7 @@ def test_experiment_rows_with_motion():
     assert 0.0 <= row["success_rate"] <= 1.0
 
 
+@pytest.mark.slow
 def test_cli_plan_with_motion(tmp_path, capsys):
     from jaxretrieve.cli import main
 
@@ -142,6 +143,7 @@ def _plan(seed, n, k):
     return plan_with_motion(scene, jr.PlannerSettings(), seed=instance_seed(seed, n, k))
 
 
+@pytest.mark.slow
 def test_same_instance_twice_gives_identical_plans_and_trajectories():
     first = [_plan(*key) for key in REPRO_SCENES[:1]]
     second = [_plan(*key) for key in REPRO_SCENES[:1]]

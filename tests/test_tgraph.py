@@ -335,7 +335,7 @@ def _forms_case(rule, n, seed, b):
 
 
 @pytest.mark.parametrize("rule", RULES)
-@pytest.mark.parametrize("layout", ["kmajor", "unrolled"])
+@pytest.mark.parametrize("layout", ["kmajor", pytest.param("unrolled", marks=pytest.mark.slow)])
 def test_every_obstacle_loop_form_gives_the_same_bits(rule, layout):
     """The forms of `KERNEL_LAYOUTS` give the default form's edges bit for bit, padding
     included: a backend may take any of them."""
