@@ -86,13 +86,22 @@ class TGraphSettings:
 
 
 KERNEL_LAYOUTS: dict[str, str] = {}
-"""Form of the obstacle loop of both rules per JAX backend (default "reduce"): "reduce" builds
-the (pairs, obstacles) array and reduces it over the obstacles ("kmajor": the same with the
-obstacle axis leading, `vfh` only; `swept`'s reduce form is already obstacle-major, so "kmajor"
-is "reduce" there); "unrolled" keeps one pair per
-element and unrolls the obstacles (no reduction; on this project's 2-core CPU 3-4x slower,
-not yet timed on a GPU). Both give the same bits (tests). `python -m bench.vfh_variants` times
-the forms on a device; set e.g. `KERNEL_LAYOUTS["gpu"] = "unrolled"` where it wins."""
+"""Form of the obstacle loop of both rules per JAX backend (default "reduce"; all forms give the
+same bits, tests):
+
+- "reduce": the (pairs, obstacles) array, reduced over the obstacles (the trailing axis for
+  `vfh`; `swept` is obstacle-major already).
+- "kmajor": `vfh` with the obstacle axis leading (under `vmap` a reduction over a non-minor
+  axis); `swept` as "reduce". On this project's 2-core CPU no faster than "reduce".
+- "unrolled": one pair per element, the obstacles unrolled (no reduction); 3-4x slower on the
+  CPU.
+- "pallas": `tgraph_kernel` only, `vfh` only: the cone loop as one Pallas (Triton) kernel,
+  GPU (`_vfh_pallas`); every other caller uses "reduce".
+
+Only "reduce" is timed on a GPU so far (one H100: 6.4 M `vfh` graphs/s at N = 20, B = 262,144;
+docs/performance.md). `python -m bench vfh_variants` times the forms on a device
+(BENCH_KERNEL_LAYOUT tries one in any benchmark); set e.g. `KERNEL_LAYOUTS["gpu"] = "kmajor"`
+where one wins."""
 
 
 def kernel_layout() -> str:
@@ -420,10 +429,14 @@ def tgraph_one(shelf_size, robot_xy, xy, radius, valid, settings: TGraphSettings
     return one(shelf_size, robot_xy, xy, radius, valid, settings)
 
 
-def _tgraph_vfh_pallas(shelf_size, robot_xy, xy, radius, valid, settings, interpret=False):
+def _tgraph_vfh_pallas(shelf_size, robot_xy, xy, radius, valid, settings, interpret=None):
     """Adjacency (B, M+1, M+1) of a batch under the `vfh` rule, the cone loop in the Pallas
-    kernel of `_vfh_pallas` (the "pallas" layout; batched, not per scene)."""
+    kernel of `_vfh_pallas` (the "pallas" layout; batched, not per scene). `interpret` (None:
+    on the CPU backend) runs the kernel in Pallas' interpreter."""
     from ._vfh_pallas import vfh_free_pallas
+
+    if interpret is None:
+        interpret = jax.default_backend() == "cpu"
 
     m = xy.shape[1]
     every = np.arange(m + 1)
