@@ -97,8 +97,8 @@ def vfh_free_pallas(
 
     sk = [pad(a, kp) for a in (bear, lo_off, hi_off, d_sk)]
     st = [pad(a, tp) for a in (heading, d_max)]
-    spec_k = pl.BlockSpec((None, kp, BLOCK), lambda i, j: (i, 0, j))
-    spec_t = pl.BlockSpec((None, tp, BLOCK), lambda i, j: (i, 0, j))
+    spec_k = pl.BlockSpec((pl.squeezed, kp, BLOCK), lambda i, j: (i, 0, j))
+    spec_t = pl.BlockSpec((pl.squeezed, tp, BLOCK), lambda i, j: (i, 0, j))
     kernel = functools.partial(_kernel, k_n=k_n, m=m, t_n=t_n, turn=turn)
     params = {}
     if not interpret:
