@@ -171,6 +171,21 @@ _HALF_CONE_STEPS = CONE_RAD / _STEP_RAD  # 29.5
 _TURN_STEPS = 2 * math.pi / _STEP_RAD  # 354
 
 
+def _cone_words(bearing, heading, lo_off, hi_off, considered, range_words=None):
+    """Mask words (two uint32) of the candidates that obstacle(s) at `bearing` block on the cone
+    towards `heading` (all in direction steps, broadcast): the bearing relative to the heading
+    wrapped to half a turn, the blocked index range [lo, hi], empty where not `considered`.
+    The one copy of this arithmetic for every obstacle-loop form; `range_words` (default
+    `_range_words`) turns [lo, hi] into words."""
+    beta = bearing - heading
+    beta = jnp.where(beta > _TURN_STEPS / 2, beta - _TURN_STEPS, beta)
+    beta = jnp.where(beta < -_TURN_STEPS / 2, beta + _TURN_STEPS, beta)
+    lo = jnp.clip(jnp.ceil(beta + lo_off), 0, N_DIRECTIONS)
+    lo = jnp.where(considered, lo, N_DIRECTIONS).astype(jnp.int32)  # not considered: empty
+    hi = jnp.clip(jnp.floor(beta + hi_off), -1, N_DIRECTIONS - 1).astype(jnp.int32)
+    return (range_words or _range_words)(lo, hi)
+
+
 def _or_reduce(words: tuple[jax.Array, jax.Array], axis: int):
     """OR of both mask words over `axis` as ONE variadic reduction, so that XLA emits a single
     fused kernel and never writes the per-(pair, obstacle) intermediates to memory."""
@@ -257,15 +272,11 @@ def _vfh_free(
         considered_t = obs_node[None, :] != dst_idx[:, None]  # (T, K)
         blocked_lo = blocked_hi = None
         for k in range(obs_node.shape[0]):
-            beta = bearing_sk[:, k : k + 1] - heading_st  # (S, T)
-            beta = jnp.where(beta > _TURN_STEPS / 2, beta - _TURN_STEPS, beta)
-            beta = jnp.where(beta < -_TURN_STEPS / 2, beta + _TURN_STEPS, beta)
-            considered = considered_t[None, :, k] & (d_sk[:, k : k + 1] <= d_max)
-            lo = jnp.clip(jnp.ceil(beta + lo_off[:, k : k + 1]), 0, N_DIRECTIONS)
-            lo = jnp.where(considered, lo, N_DIRECTIONS).astype(jnp.int32)
-            hi = jnp.floor(beta + hi_off[:, k : k + 1])
-            hi = jnp.clip(hi, -1, N_DIRECTIONS - 1).astype(jnp.int32)
-            w_lo, w_hi = _range_words(lo, hi)
+            col = lambda a_sk, k=k: a_sk[:, k : k + 1]  # noqa: E731  (S, 1)
+            considered = considered_t[None, :, k] & (col(d_sk) <= d_max)
+            w_lo, w_hi = _cone_words(
+                col(bearing_sk), heading_st, col(lo_off), col(hi_off), considered
+            )
             if blocked_lo is None:
                 blocked_lo, blocked_hi = w_lo, w_hi
             else:
@@ -288,14 +299,10 @@ def _vfh_free(
         k_of = obs_node[None, None, :]
         t_of = dst_idx[None, :, None]
         k_axis = 2
-    beta = ex(bearing_sk) - pair(heading_st)
-    beta = jnp.where(beta > _TURN_STEPS / 2, beta - _TURN_STEPS, beta)
-    beta = jnp.where(beta < -_TURN_STEPS / 2, beta + _TURN_STEPS, beta)
     considered = (k_of != t_of) & (ex(d_sk) <= pair(d_max))
-    lo = jnp.clip(jnp.ceil(beta + ex(lo_off)), 0, N_DIRECTIONS)
-    lo = jnp.where(considered, lo, N_DIRECTIONS).astype(jnp.int32)  # not considered: empty
-    hi = jnp.clip(jnp.floor(beta + ex(hi_off)), -1, N_DIRECTIONS - 1).astype(jnp.int32)
-    word_lo, word_hi = _range_words(lo, hi)
+    word_lo, word_hi = _cone_words(
+        ex(bearing_sk), pair(heading_st), ex(lo_off), ex(hi_off), considered
+    )
     blocked_lo, blocked_hi = _or_reduce((word_lo, word_hi), k_axis)
     return (blocked_lo != _ALL_LO) | (blocked_hi != _ALL_HI)
 
@@ -446,7 +453,7 @@ def _tgraph_vfh_pallas(shelf_size, robot_xy, xy, radius, valid, settings, interp
 
     # Batch-last terms (S, K, B) / (S, T, B): one scene per GPU thread in the kernel.
     t = jax.vmap(terms, out_axes=-1)(shelf_size, robot_xy, xy, radius, valid)
-    free = vfh_free_pallas(*t, m=m, turn=_TURN_STEPS, interpret=interpret)
+    free = vfh_free_pallas(*t, m=m, interpret=interpret)
     free = jnp.transpose(free, (2, 0, 1))  # (B, S, T)
     node_ok = jnp.concatenate([valid, jnp.ones(valid.shape[:1] + (1,), bool)], axis=1)
     pair_ok = node_ok[:, :, None] & node_ok[:, None, :] & ~jnp.eye(m + 1, dtype=bool)[None]

@@ -8,9 +8,9 @@ are read once per obstacle and nothing per (source, goal, obstacle) touches memo
 The terms (bearings, blocked-interval offsets, distances; `_tgraph._vfh_terms`) are computed by
 XLA exactly as in the other forms; the kernel does only additions, comparisons, rounding and
 integer bit operations on them, which have one IEEE result, so the edges are the same bits as
-the "reduce" form's (tests, in Pallas' interpreter on the CPU; and on the GPU by
-`bench/dev/gpu_tg.py`). Shifts by 32 or more are written out as 0: XLA defines them so, LLVM
-does not.
+the "reduce" form's (tests, in Pallas' interpreter on the CPU; on a GPU `python -m bench
+vfh_variants` checks it). The arithmetic is `_tgraph._cone_words`, shared with the XLA
+forms; shifts by 32 or more are written out as 0: XLA defines them so, LLVM does not.
 """
 
 from __future__ import annotations
@@ -42,23 +42,23 @@ def _shr(s):
     return jnp.where(s >= 32, jnp.uint32(0), shifted)
 
 
-def _kernel(bear_ref, lo_ref, hi_ref, dsk_ref, head_ref, dmax_ref, out_ref, *, k_n, m, t_n, turn):
-    half_turn = turn / 2
+def _safe_range_words(lo, hi):
+    """`_tgraph._range_words` with every shift by 32 written out as 0."""
+    w0 = _shl(jnp.minimum(lo, 32)) & _shr(31 - jnp.minimum(hi, 31))
+    w1 = _shl(jnp.maximum(lo, 32) - 32) & _shr(63 - jnp.maximum(hi, 31))
+    return w0, w1
+
+
+def _kernel(bear_ref, lo_ref, hi_ref, dsk_ref, head_ref, dmax_ref, out_ref, *, k_n, m, t_n):
+    from ._tgraph import _cone_words
 
     def body(k, words):
         b, lo_o, hi_o, d_k = bear_ref[k, :], lo_ref[k, :], hi_ref[k, :], dsk_ref[k, :]
         new = []
         for t in range(t_n):
-            beta = b - head_ref[t, :]
-            beta = jnp.where(beta > half_turn, beta - turn, beta)
-            beta = jnp.where(beta < -half_turn, beta + turn, beta)
             # Obstacle k is goal t's own object (k < M and k == t): not considered.
             considered = ((k != t) | (k >= m)) & (d_k <= dmax_ref[t, :])
-            lo = jnp.clip(jnp.ceil(beta + lo_o), 0, N_DIRECTIONS)
-            lo = jnp.where(considered, lo, N_DIRECTIONS).astype(jnp.int32)
-            hi = jnp.clip(jnp.floor(beta + hi_o), -1, N_DIRECTIONS - 1).astype(jnp.int32)
-            w0 = _shl(jnp.minimum(lo, 32)) & _shr(31 - jnp.minimum(hi, 31))
-            w1 = _shl(jnp.maximum(lo, 32) - 32) & _shr(63 - jnp.maximum(hi, 31))
+            w0, w1 = _cone_words(b, head_ref[t, :], lo_o, hi_o, considered, _safe_range_words)
             new.append(words[2 * t] | w0)
             new.append(words[2 * t + 1] | w1)
         return tuple(new)
@@ -77,10 +77,8 @@ def _pow2(n: int) -> int:
     return 1 << max(0, int(n - 1).bit_length())
 
 
-@functools.partial(jax.jit, static_argnames=("m", "turn", "interpret"))
-def vfh_free_pallas(
-    bear, lo_off, hi_off, d_sk, heading, d_max, *, m: int, turn: float, interpret: bool = False
-):
+@functools.partial(jax.jit, static_argnames=("m", "interpret"))
+def vfh_free_pallas(bear, lo_off, hi_off, d_sk, heading, d_max, *, m: int, interpret: bool = False):
     """(S, T, B) bool "some direction is clear" of every (source, goal) of B scenes, from the
     terms laid out batch-last: bear, lo_off, hi_off, d_sk (S, K, B); heading, d_max (S, T, B).
     Sources and goals are all nodes (S = T = M + 1, node M the robot); obstacle k < M is object
@@ -99,7 +97,7 @@ def vfh_free_pallas(
     st = [pad(a, tp) for a in (heading, d_max)]
     spec_k = pl.BlockSpec((pl.squeezed, kp, BLOCK), lambda i, j: (i, 0, j))
     spec_t = pl.BlockSpec((pl.squeezed, tp, BLOCK), lambda i, j: (i, 0, j))
-    kernel = functools.partial(_kernel, k_n=k_n, m=m, t_n=t_n, turn=turn)
+    kernel = functools.partial(_kernel, k_n=k_n, m=m, t_n=t_n)
     params = {}
     if not interpret:
         from jax.experimental.pallas import triton as plt
