@@ -14,3 +14,19 @@ if not os.environ.get("MUJOCO_GL") and not (
     os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")
 ):
     os.environ["MUJOCO_GL"] = "egl"
+
+
+def pytest_configure(config):
+    """The default tier (`-m 'not slow'`) compiles XLA's kernels at LLVM optimisation level 0.
+
+    Most of that tier's time is XLA compiling small-batch kernels (one compile per shape and
+    settings); level 0 cut the tier's wall time by about a quarter on the 2-core CI VM. The bits
+    are the same at both levels as far as the tests can see: the pinned digests of sampled scenes
+    and dataset shards (tests/test_determinism.py, tests/test_dataset.py) pass at both. The slow
+    tier and any other mark expression keep XLA's default level, the one users run, so the
+    optimised build is tested too. Runs before any test module imports JAX; an explicit level in
+    XLA_FLAGS wins.
+    """
+    flags = os.environ.get("XLA_FLAGS", "")
+    if config.option.markexpr == "not slow" and "xla_backend_optimization_level" not in flags:
+        os.environ["XLA_FLAGS"] = f"{flags} --xla_backend_optimization_level=0".strip()

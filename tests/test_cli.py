@@ -362,7 +362,8 @@ def test_plan_on_change_follows_the_initial_path(scene_file, capsys):
             assert row["executed"] == row["relocations"]
 
 
-@pytest.mark.parametrize("cases", [("I",), pytest.param(("I", "II"), marks=pytest.mark.slow)])
+@pytest.mark.slow
+@pytest.mark.parametrize("cases", [("I",), ("I", "II")])
 def test_experiment_task_level(tmp_path, capsys, cases):
     path = tmp_path / "exp.json"
     rc, out, err = run_main(

@@ -389,6 +389,7 @@ def test_hand_fits_the_tgraph_hand_radius_and_clears_the_largest_object():
             assert min(lateral) - radius > 0.030, (name, min(lateral) - radius)
 
 
+@pytest.mark.slow  # two failing 18-option grasp searches (mink IK per option): ~20 s here
 @pytest.mark.parametrize("k, obj", [(26, 6), (54, 9)])
 def test_tgraph_accessible_object_beside_a_close_neighbour_is_grasped(k, obj):
     """Scenes of (seed 0, N = 20) where the first hand (12 mm fingers reaching 0.046 m from the

@@ -225,14 +225,19 @@ def _check_batched_equals_per_scene(batch, s, slots, per_scene):
 # most 8 // 4 runs per iteration, so lanes are refilled), the one-lane-per-scene scheduler (0) on
 # the configs with the most machinery (Case III search, a baseline); `_48` (slow) runs both
 # schedulers on every config.
+# The default tier runs two (config, slots) pairs here and two configs in the step-event test;
+# the slow tier's `_48` and `_40` variants run every config with both lane settings.
 SCHEDULER_CASES = [
-    (*c, 8)
-    for c in ALL_CONFIGS
-    if c
-    in (("proposed", "I", "always"), ("proposed", "III", "on_change"), ("distance", "II", "always"))
-] + [
+    ("proposed", "I", "always", 8),
     ("proposed", "III", "on_change", 0),
-    ("vfh", "II", "always", 0),
+    *(
+        pytest.param(*c, marks=pytest.mark.slow)
+        for c in (
+            ("proposed", "III", "on_change", 8),
+            ("distance", "II", "always", 8),
+            ("vfh", "II", "always", 0),
+        )
+    ),
 ]
 
 
@@ -312,6 +317,10 @@ def _per_pick_events(result):
 
 
 EVENT_CONFIGS = [c for c in ALL_CONFIGS if c[1] != "I"] + [("proposed", "I", "always")]
+EVENT_DEFAULT = (("proposed", "III", "always"),)
+EVENT_CASES = [
+    c if c in EVENT_DEFAULT else pytest.param(*c, marks=pytest.mark.slow) for c in EVENT_CONFIGS
+]
 
 
 def _check_step_events(batch, s, per_scene):
@@ -336,7 +345,7 @@ def _check_step_events(batch, s, per_scene):
     assert seen_events > 0
 
 
-@pytest.mark.parametrize("planner,case,replan", EVENT_CONFIGS)
+@pytest.mark.parametrize("planner,case,replan", EVENT_CASES)
 def test_batched_step_events_equal_per_scene(planner, case, replan):
     s = PlannerSettings(planner=planner, case=case, replan=replan)
     _check_step_events(_shared_batch(), s, lambda i: _per_scene(s, i))

@@ -40,7 +40,9 @@ def _check_graph(adj: np.ndarray, margin: np.ndarray, n: int, case: str) -> None
 
 
 @pytest.mark.parametrize("rule", RULES)
-@pytest.mark.parametrize("n_objects", [1, 5, 12, 20])
+@pytest.mark.parametrize(
+    "n_objects", [*(pytest.param(n, marks=pytest.mark.slow) for n in (1, 5, 12)), 20]
+)
 def test_numpy_matches_python_on_random_scenes(rule, n_objects):
     n_edges = 0
     for i, scene in enumerate(_scenes(n_objects)):

@@ -198,6 +198,7 @@ def test_experiment_rows_do_not_depend_on_the_worker_count():
     assert len(digests) > 1
 
 
+@pytest.mark.slow
 def test_tamp_table_has_the_paper_columns_and_case_iii_runs_with_motion():
     rows = run_tamp_experiment(
         n_objects=(12,),

@@ -42,7 +42,7 @@ def _compare(batch: jr.SceneBatch, rule: str, robot_size=0.035, safety_margin=0.
 
 
 @pytest.mark.parametrize("rule", RULES)
-@pytest.mark.parametrize("n", [12, 16, 20])
+@pytest.mark.parametrize("n", [12, pytest.param(16, marks=pytest.mark.slow), 20])
 def test_kernel_matches_reference_random(rule, n):
     batch = jr.sample_scenes(11, 64, n)  # B = 64: the sampler's compile shared with other tests
     assert _compare(batch, rule) > 64 * n
@@ -161,7 +161,7 @@ def test_swept_threshold_is_sharp():
 
 
 @pytest.mark.parametrize("rule", RULES)
-@pytest.mark.parametrize("n", [1, 5, 20])
+@pytest.mark.parametrize("n", [1, pytest.param(5, marks=pytest.mark.slow), 20])
 def test_symmetric_no_self_loops(rule, n):
     adj = np.asarray(jr.tgraph(jr.sample_scenes(1, 64, n), rule))
     assert adj.shape == (64, n + 1, n + 1)
@@ -334,9 +334,17 @@ def _forms_case(rule, n, seed, b):
     return s, args, ref
 
 
-@pytest.mark.parametrize("rule", RULES)
-@pytest.mark.parametrize("layout", ["kmajor", pytest.param("unrolled", marks=pytest.mark.slow)])
-def test_every_obstacle_loop_form_gives_the_same_bits(rule, layout):
+@pytest.mark.parametrize(
+    "layout, rule",
+    [
+        ("kmajor", "swept"),
+        *(
+            pytest.param(*c, marks=pytest.mark.slow)
+            for c in (("kmajor", "vfh"), ("unrolled", "vfh"), ("unrolled", "swept"))
+        ),
+    ],
+)
+def test_every_obstacle_loop_form_gives_the_same_bits(layout, rule):
     """The forms of `KERNEL_LAYOUTS` give the default form's edges bit for bit, padding
     included: a backend may take any of them."""
     from jaxretrieve.geometry import _tgraph as T
