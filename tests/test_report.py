@@ -190,6 +190,8 @@ def test_claims_cover_every_paper_cell():
     "reason,kind",
     [
         ("no path to the target in the T-graph", "T-graph dead end"),
+        ("no rollout reaches the target in the T-graph", "T-graph dead end"),
+        ("no path to the target in the T-graph; fallback found no pick", "T-graph dead end"),
         ("time limit", "time limit"),
         ("target unseen and no accessible object", "search dead end"),
         ("motion failed for every accessible object", "motion failure"),

@@ -249,7 +249,7 @@ def classify_failure(reason: str) -> str:
     r = reason.lower()
     if "time limit" in r:
         return "time limit"
-    if "no path to the target" in r:
+    if "target in the t-graph" in r:  # "no path to ..." (Alg. 3), "no rollout reaches ..."
         return "T-graph dead end"
     if "target unseen" in r:
         return "search dead end"
