@@ -1,22 +1,40 @@
-# One GPU call: main (.dev/base, the old code) vs this branch (.dev/perf) side by side on one card.
-# Here: git -C /work/main archive ad648cd | tar -x -C /work/main/.dev/base; copy this tree to
-# /work/main/.dev/perf; run: bash .dev/perf/bench/dev/gpu_call.sh <commit>  (carry .dev/perf .dev/base)
-export PYTHONUNBUFFERED=1 N_ID=30000
-NEW=$1; BASE=ad648cd
-nvidia-smi --query-gpu=name,clocks.max.sm,clocks.sm,power.limit --format=csv,noheader | tee $OUT/gpu.txt
-R=$PWD; mkdir -p /tmp/id
+# One GPU call, most important first: this tree vs an older tree (BASE_DIR) side by side on one card.
+# Set up:  mkdir -p BASE_DIR && git archive OLD_COMMIT | tar -x -C BASE_DIR && echo OLD_COMMIT > BASE_DIR/COMMIT
+# Run:     bash bench/dev/gpu_call.sh NEW_COMMIT BASE_DIR   (results as JSON lines under $OUT)
+# Order: obstacle-loop forms (vfh_variants), T-graph, plan_batch Cases I-III (short path off and
+# on), generate 1 M, then the short-path plan identity check (PLAN_SHORT=0 vs 1).
+export PYTHONUNBUFFERED=1
+NEW=$1; B=$(cd "$2" && pwd); BASE=$(cat $B/COMMIT); R=$PWD
+nvidia-smi --query-gpu=name,clocks.max.sm,power.limit --format=csv,noheader | tee $OUT/gpu.txt
 F="grep -v ^W\|^I0\|^E0\|^#"
-run() { d=$1; c=$2; shift 2; (cd $R/.dev/$d && BENCH_COMMIT=$c PYTHONPATH=$R/.dev/$d "$@" 2>&1 | $F); }
-T="-m bench tgraph --batch 262144 --n-objects 20 --impls jax --repeats 5 --min-time 0.3 --out $OUT/bench.jsonl"
-run base $BASE timeout 40 python3 $T; run perf $NEW timeout 40 python3 $T
-run base $BASE timeout 30 python3 $R/.dev/perf/bench/dev/gpu_tg.py dump /tmp/id
-run perf $NEW timeout 50 python3 bench/dev/gpu_tg.py check /tmp/id $OUT | cut -c1-330
-cd $R/.dev/perf && for v in "vfh reduce" "vfh unrolled"; do
-  f=$OUT/ncu_${v// /_}.csv
-  PYTHONPATH=$PWD timeout 30 ncu --section SpeedOfLight --section ComputeWorkloadAnalysis --csv --log-file $f python3 bench/dev/gpu_tg.py ncu $v > /dev/null 2>&1
-  python3 bench/dev/ncu_sum.py $f | tee -a $OUT/ncu_summary.txt
-done
-P="-m bench plan --batch 1048576 --cases I II III --planners proposed --ref-scenes 0 --repeats 1 --out $OUT/bench.jsonl"
-run base $BASE timeout 45 python3 $P; run perf $NEW timeout 45 python3 $P
-G="-m bench generate --count 1000000 --batch-size 262144 --shard-size 250000 --cases I II III --planners proposed --out $OUT/bench.jsonl"
-run perf $NEW timeout 60 python3 $G; run base $BASE timeout 70 python3 $G
+t0=$(date +%s); el() { echo "## t=$(( $(date +%s) - t0 ))s $*"; }
+run() { d=$1; c=$2; shift 2; (cd $d && BENCH_COMMIT=$c PYTHONPATH=$PWD "$@" 2>&1 | $F); }
+el variants
+BENCH_COMMIT=$NEW timeout 75 python3 -m bench vfh_variants --batch 262144 --n-objects 20 --repeats 10 --rules vfh --layouts reduce kmajor pallas --out $OUT/variants.jsonl 2>&1 | $F
+best() { python3 -c "
+import json,sys
+rows=[json.loads(l) for l in open('$OUT/variants.jsonl') if l.strip()]
+rows=[r for r in rows if r['rule']=='vfh' and r['same_as_first'] and r['layout'] in sys.argv[1:]]
+print(max(rows,key=lambda r:r['graphs_per_s'])['layout'] if rows else 'reduce')" "$@"; }
+LT=$(best reduce kmajor pallas); LP=$(best reduce kmajor); echo "layouts: tgraph=$LT plan=$LP"
+T="-m bench tgraph --batch 262144 --n-objects 20 --impls jax --repeats 5 --min-time 0.3"
+el tgraph
+BENCH_KERNEL_LAYOUT=$LT run $R $NEW timeout 35 python3 $T --out $OUT/new.jsonl
+run $B $BASE timeout 30 python3 $T --out $OUT/base.jsonl
+P="-m bench plan --batch 1048576 --cases I II III --planners proposed --ref-scenes 0 --repeats 1"
+el plan
+BENCH_KERNEL_LAYOUT=$LP BENCH_SHORT_PATH=0 run $R $NEW timeout 45 python3 $P --out $OUT/new.jsonl
+run $B $BASE timeout 40 python3 $P --out $OUT/base.jsonl
+BENCH_KERNEL_LAYOUT=$LP BENCH_SHORT_PATH=1 run $R $NEW timeout 45 python3 $P --out $OUT/new_short.jsonl
+python3 -m bench compare $OUT/base.jsonl $OUT/new.jsonl > $OUT/compare.txt 2>&1
+G="-m bench generate --count 1000000 --batch-size 262144 --shard-size 250000 --cases I II III --planners proposed"
+el generate
+BENCH_KERNEL_LAYOUT=$LT run $R $NEW timeout 55 python3 $G --out $OUT/new.jsonl
+run $B $BASE timeout 55 python3 $G --out $OUT/base.jsonl
+python3 -m bench compare $OUT/base.jsonl $OUT/new.jsonl | tee $OUT/compare.txt
+el identity
+for sh in 0 1; do mkdir -p /tmp/p$sh; BENCH_KERNEL_LAYOUT=$LP PLAN_CASES=I,II,III PLAN_SHORT=$sh timeout 50 python3 -c "
+import sys,runpy; from bench.__main__ import apply_kernel_choice; apply_kernel_choice()
+sys.argv=['plan_ident.py','dump','/tmp/p$sh','262144','20']; runpy.run_path('bench/dev/plan_ident.py', run_name='__main__')" 2>&1 | $F; done
+python3 bench/dev/plan_ident.py cmp /tmp/p0 /tmp/p1 | tee $OUT/ident.txt
+el done
