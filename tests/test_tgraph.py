@@ -334,16 +334,9 @@ def _forms_case(rule, n, seed, b):
     return s, args, ref
 
 
-@pytest.mark.parametrize(
-    "layout, rule",
-    [
-        ("kmajor", "swept"),
-        *(
-            pytest.param(*c, marks=pytest.mark.slow)
-            for c in (("kmajor", "vfh"), ("unrolled", "vfh"), ("unrolled", "swept"))
-        ),
-    ],
-)
+@pytest.mark.slow  # forms no backend uses by default (KERNEL_LAYOUTS): one compile each, ~7-18 s
+@pytest.mark.parametrize("layout", ["kmajor", "unrolled"])
+@pytest.mark.parametrize("rule", RULES)
 def test_every_obstacle_loop_form_gives_the_same_bits(layout, rule):
     """The forms of `KERNEL_LAYOUTS` give the default form's edges bit for bit, padding
     included: a backend may take any of them."""
