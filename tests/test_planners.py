@@ -221,12 +221,11 @@ def _check_batched_equals_per_scene(batch, s, slots, per_scene):
         )
 
 
-# Default tier: three configs on 8 refilled lanes for 16 scenes (the Case III search loads at
-# most 8 // 4 runs per iteration, so lanes are refilled), the one-lane-per-scene scheduler (0) on
-# the configs with the most machinery (Case III search, a baseline); `_48` (slow) runs both
-# schedulers on every config.
-# The default tier runs two (config, slots) pairs here and two configs in the step-event test;
-# the slow tier's `_48` and `_40` variants run every config with both lane settings.
+# Default tier: Case I on 8 refilled lanes for 16 scenes, and the config with the most machinery
+# (Case III search) on the one-lane-per-scene scheduler (0); one config, Case III on 8 lanes (the
+# search loads at most 8 // 4 runs per iteration, so lanes are refilled), in the step-event test.
+# The slow tier adds the rest of these lists, and its `_48` / `_40` variants run every config with
+# both schedulers.
 SCHEDULER_CASES = [
     ("proposed", "I", "always", 8),
     ("proposed", "III", "on_change", 0),
