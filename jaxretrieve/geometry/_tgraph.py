@@ -147,21 +147,26 @@ def wall_disks(shelf_size, r_bar, side_points: int, back_points: int):
     return centres, radii, ok
 
 
-def _range_words(lo, hi):
-    """Bits [lo, hi] of directions 0..59 as two uint32 words (0..31, 32..59); lo in [0, 60],
-    hi in [-1, 59]; empty when lo > hi.
+def _shl_xla(s):
+    """0xFFFFFFFF << s; XLA defines a shift by >= 32 to give 0."""
+    return jnp.uint32(0xFFFFFFFF) << s.astype(jnp.uint32)
 
-    Uses XLA's defined logical-shift semantics (a shift by >= 32 gives 0), checked by the tests
-    against the float64 reference on every backend they run on.
+
+def _shr_xla(s):
+    """0xFFFFFFFF >> s (logical); XLA defines a shift by >= 32 to give 0."""
+    return jnp.uint32(0xFFFFFFFF) >> s.astype(jnp.uint32)
+
+
+def _range_words(lo, hi, shl=_shl_xla, shr=_shr_xla):
+    """Bits [lo, hi] of directions 0..59 as two uint32 words (0..31, 32..59); lo in [0, 60],
+    hi in [-1, 59]; empty when lo > hi. `shl` / `shr` shift all-ones by s in [0, 32].
+
+    The default shifts use XLA's defined logical-shift semantics (a shift by >= 32 gives 0),
+    checked by the tests against the float64 reference on every backend they run on; the Pallas
+    kernel passes shifts that write the 32 case out (LLVM leaves it undefined).
     """
-    ones = jnp.uint32(0xFFFFFFFF)
-    lo_u = lo.astype(jnp.uint32)
-    w0 = (ones << jnp.minimum(lo, 32).astype(jnp.uint32)) & (
-        ones >> (31 - jnp.minimum(hi, 31)).astype(jnp.uint32)
-    )
-    w1 = (ones << (jnp.maximum(lo_u, 32) - 32)) & (
-        ones >> (63 - jnp.maximum(hi, 31)).astype(jnp.uint32)
-    )
+    w0 = shl(jnp.minimum(lo, 32)) & shr(31 - jnp.minimum(hi, 31))
+    w1 = shl(jnp.maximum(lo, 32) - 32) & shr(63 - jnp.maximum(hi, 31))
     return w0, w1
 
 
@@ -171,19 +176,19 @@ _HALF_CONE_STEPS = CONE_RAD / _STEP_RAD  # 29.5
 _TURN_STEPS = 2 * math.pi / _STEP_RAD  # 354
 
 
-def _cone_words(bearing, heading, lo_off, hi_off, considered, range_words=None):
+def _cone_words(bearing, heading, lo_off, hi_off, considered, shifts=(_shl_xla, _shr_xla)):
     """Mask words (two uint32) of the candidates that obstacle(s) at `bearing` block on the cone
     towards `heading` (all in direction steps, broadcast): the bearing relative to the heading
     wrapped to half a turn, the blocked index range [lo, hi], empty where not `considered`.
-    The one copy of this arithmetic for every obstacle-loop form; `range_words` (default
-    `_range_words`) turns [lo, hi] into words."""
+    The one copy of this arithmetic for every obstacle-loop form; `shifts` (shl, shr) go to
+    `_range_words`."""
     beta = bearing - heading
     beta = jnp.where(beta > _TURN_STEPS / 2, beta - _TURN_STEPS, beta)
     beta = jnp.where(beta < -_TURN_STEPS / 2, beta + _TURN_STEPS, beta)
     lo = jnp.clip(jnp.ceil(beta + lo_off), 0, N_DIRECTIONS)
     lo = jnp.where(considered, lo, N_DIRECTIONS).astype(jnp.int32)  # not considered: empty
     hi = jnp.clip(jnp.floor(beta + hi_off), -1, N_DIRECTIONS - 1).astype(jnp.int32)
-    return (range_words or _range_words)(lo, hi)
+    return _range_words(lo, hi, *shifts)
 
 
 def _or_reduce(words: tuple[jax.Array, jax.Array], axis: int):

@@ -42,13 +42,6 @@ def _shr(s):
     return jnp.where(s >= 32, jnp.uint32(0), shifted)
 
 
-def _safe_range_words(lo, hi):
-    """`_tgraph._range_words` with every shift by 32 written out as 0."""
-    w0 = _shl(jnp.minimum(lo, 32)) & _shr(31 - jnp.minimum(hi, 31))
-    w1 = _shl(jnp.maximum(lo, 32) - 32) & _shr(63 - jnp.maximum(hi, 31))
-    return w0, w1
-
-
 def _kernel(bear_ref, lo_ref, hi_ref, dsk_ref, head_ref, dmax_ref, out_ref, *, k_n, m, t_n):
     from ._tgraph import _cone_words
 
@@ -58,7 +51,7 @@ def _kernel(bear_ref, lo_ref, hi_ref, dsk_ref, head_ref, dmax_ref, out_ref, *, k
         for t in range(t_n):
             # Obstacle k is goal t's own object (k < M and k == t): not considered.
             considered = ((k != t) | (k >= m)) & (d_k <= dmax_ref[t, :])
-            w0, w1 = _cone_words(b, head_ref[t, :], lo_o, hi_o, considered, _safe_range_words)
+            w0, w1 = _cone_words(b, head_ref[t, :], lo_o, hi_o, considered, (_shl, _shr))
             new.append(words[2 * t] | w0)
             new.append(words[2 * t + 1] | w1)
         return tuple(new)
