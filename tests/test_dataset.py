@@ -876,3 +876,81 @@ def test_shards_match_pinned_sha256(ref):
         if name.endswith(".parquet")
     }
     assert got == PINNED_SHARDS
+
+
+def _synthetic_table(rows: int, seed: int):
+    """A table with the column kinds of a shard (ints, bools, lists, binary) and its metadata."""
+    rng = np.random.default_rng(seed)
+    lengths = rng.integers(0, 7, rows)
+    offsets = np.zeros(rows + 1, np.int32)
+    np.cumsum(lengths, out=offsets[1:])
+    picks = pa.ListArray.from_arrays(
+        pa.array(offsets), pa.array(rng.integers(0, 20, offsets[-1]).astype(np.int16))
+    )
+    xy = pa.ListArray.from_arrays(
+        pa.array(np.arange(rows + 1, dtype=np.int32) * 4),
+        pa.array(rng.random(4 * rows).astype(np.float32)),
+    )
+    bits = rng.integers(0, 256, (rows, 3), dtype=np.uint8)
+    tg = pa.Array.from_buffers(
+        pa.binary(),
+        rows,
+        [None, pa.py_buffer(np.arange(rows + 1, dtype=np.int32) * 3), pa.py_buffer(bits)],
+    )
+    return pa.table(
+        {
+            "index": pa.array(np.arange(rows, dtype=np.int64)),
+            "success": pa.array(rng.random(rows) < 0.9),
+            "n": pa.array(rng.integers(0, 20, rows).astype(np.int16)),
+            "picks": picks,
+            "xy": xy,
+            "tgraph_bits": tg,
+        }
+    ).replace_schema_metadata({"jaxretrieve": json.dumps({"rows": rows})})
+
+
+@pytest.mark.parametrize("rows, seed", [(40000, 0), (16384, 1), (5000, 2), (1, 3)])
+def test_shard_encoder_gives_the_bytes_of_one_write_table(rows, seed):
+    """Rows added in pieces of any size (empty, smaller than a row group, across row-group
+    boundaries) give the bytes of `pq.write_table` of the whole table with the fixed options."""
+    from jaxretrieve.datasets._schema import PARQUET_OPTIONS
+    from jaxretrieve.datasets._shard import _ShardEncoder
+
+    table = _synthetic_table(rows, seed)
+    sink = pa.BufferOutputStream()
+    pq.write_table(table, sink, **PARQUET_OPTIONS)
+    want = sink.getvalue().to_pybytes()
+    rng = np.random.default_rng(seed + 100)
+    enc = _ShardEncoder(table.schema)
+    at = 0
+    while at < rows:
+        take = int(min(rows - at, rng.choice([0, 1, 999, 16384, 20000, 33000])))
+        piece = table.slice(at, take)
+        enc.add({f.name: [piece.column(f.name).combine_chunks()] for f in table.schema}, take)
+        at += take
+    data, seconds = enc.finish().result()
+    assert seconds >= 0.0
+    assert data == want
+    assert pq.read_table(pa.BufferReader(data)).num_rows == rows
+    assert pq.ParquetFile(pa.BufferReader(data)).metadata.num_row_groups == -(-rows // 16384)
+
+
+@pytest.mark.slow  # 33,000 scenes: several row groups per shard
+def test_streamed_shard_is_the_one_shot_encoding_of_its_rows(tmp_path):
+    """A shard of several row groups, written row group by row group while its later batches are
+    computed, has the bytes of `pq.write_table` of its rows (read back, cast to the schema) at
+    once: the streamed encoder changes no byte of the file."""
+    from jaxretrieve.datasets._schema import PARQUET_OPTIONS, schema
+
+    out = tmp_path / "d"
+    ds.generate(out, n_objects=(N,), count=33000, cases=("I",), shard_size=33000,
+                batch_size=10000, progress=False)  # fmt: skip
+    (f,) = sorted((out / "data").glob("*.parquet"))
+    raw = f.read_bytes()
+    md = pq.read_schema(f).metadata
+    sch = schema([("proposed", "I")]).with_metadata({b"jaxretrieve": md[b"jaxretrieve"]})
+    table = pq.read_table(f).cast(sch).combine_chunks()
+    sink = pa.BufferOutputStream()
+    pq.write_table(table, sink, **PARQUET_OPTIONS)
+    assert pq.ParquetFile(f).metadata.num_row_groups == 3
+    assert sink.getvalue().to_pybytes() == raw

@@ -4,9 +4,10 @@ python bench/dev/gen_timeline.py COUNT BATCH SHARD [N] [OUT.json]
 
 Runs `generate` (N objects, default 20; Cases I-III, proposed) twice into temporary folders
 (cold, then warm) with the pipeline's stages wrapped by timers: kernel launch, host conversion,
-shard table, Parquet encoding (on the encode threads), file write. Prints the warm run's
-stages (start, end, thread; seconds from the run's start), the busy time per stage and the
-sha256 of every file, so that a change of the pipeline can be checked for identical bytes.
+Parquet encoding of row groups and the footer (on each shard's encoder thread), file write.
+Prints the warm run's stages (start, end, thread; seconds from the run's start), the busy time
+per stage and the sha256 of every file, so that a change of the pipeline can be checked for
+identical bytes.
 """
 
 import hashlib
@@ -37,14 +38,17 @@ def timed(name, fn):
 for mod, name in (
     (_shard, "_batch_kernels"),
     (_shard, "_convert_batch"),
-    (_shard, "_shard_table"),
-    (_shard, "_encode_table"),
+    (_shard._ShardEncoder, "_write"),
+    (_shard._ShardEncoder, "_close"),
     (_dataset, "_write_shard"),
 ):
     setattr(mod, name, timed(name, getattr(mod, name)))
 
 
 def main() -> None:
+    from bench.__main__ import apply_kernel_choice
+
+    apply_kernel_choice()  # BENCH_KERNEL_LAYOUT / BENCH_SHORT_PATH, as for `python -m bench`
     count, batch, shard = (int(x) for x in sys.argv[1:4])
     n = int(sys.argv[4]) if len(sys.argv) > 4 else 20
     out = sys.argv[5] if len(sys.argv) > 5 else None

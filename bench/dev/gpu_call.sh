@@ -1,11 +1,13 @@
 # One GPU call, most important first: this tree vs an older tree (BASE_DIR) side by side on one card.
 # Set up:  mkdir -p BASE_DIR && git archive OLD_COMMIT | tar -x -C BASE_DIR && echo OLD_COMMIT > BASE_DIR/COMMIT
-# Run:     bash bench/dev/gpu_call.sh NEW_COMMIT BASE_DIR   (results as JSON lines under $OUT)
+# Run:     bash bench/dev/gpu_call.sh NEW_COMMIT BASE_DIR [MID_DIR]   (JSON lines under $OUT)
 # Order: obstacle-loop forms (vfh_variants), T-graph, plan_batch Cases I-III (short path off and
-# on), generate 1 M, then the short-path plan identity check (PLAN_SHORT=0 vs 1).
+# on), the short-path plan identity check (PLAN_SHORT=0 vs 1), then generate 1 M (this tree with
+# the short path on if the plans were identical, BASE_DIR, and MID_DIR if given: a third tree).
 export PYTHONUNBUFFERED=1
 NEW=$1; B=$(cd "$2" && pwd); BASE=$(cat $B/COMMIT); R=$PWD
-nvidia-smi --query-gpu=name,clocks.max.sm,power.limit --format=csv,noheader | tee $OUT/gpu.txt
+M=${3:+$(cd "$3" && pwd)}
+nvidia-smi --query-gpu=name,clocks.max.sm,power.limit --format=csv,noheader  # into the log: $OUT brings back at most 8 files
 F="grep -v ^W\|^I0\|^E0\|^#"
 t0=$(date +%s); el() { echo "## t=$(( $(date +%s) - t0 ))s $*"; }
 run() { d=$1; c=$2; shift 2; (cd $d && BENCH_COMMIT=$c PYTHONPATH=$PWD "$@" 2>&1 | $F); }
@@ -27,14 +29,17 @@ BENCH_KERNEL_LAYOUT=$LP BENCH_SHORT_PATH=0 run $R $NEW timeout 45 python3 $P --o
 run $B $BASE timeout 40 python3 $P --out $OUT/base.jsonl
 BENCH_KERNEL_LAYOUT=$LP BENCH_SHORT_PATH=1 run $R $NEW timeout 45 python3 $P --out $OUT/new_short.jsonl
 python3 -m bench compare $OUT/base.jsonl $OUT/new.jsonl > $OUT/compare.txt 2>&1
-G="-m bench generate --count 1000000 --batch-size 262144 --shard-size 250000 --cases I II III --planners proposed"
-el generate
-BENCH_KERNEL_LAYOUT=$LT run $R $NEW timeout 55 python3 $G --out $OUT/new.jsonl
-run $B $BASE timeout 55 python3 $G --out $OUT/base.jsonl
-python3 -m bench compare $OUT/base.jsonl $OUT/new.jsonl | tee $OUT/compare.txt
 el identity
 for sh in 0 1; do mkdir -p /tmp/p$sh; BENCH_KERNEL_LAYOUT=$LP PLAN_CASES=I,II,III PLAN_SHORT=$sh timeout 50 python3 -c "
 import sys,runpy; from bench.__main__ import apply_kernel_choice; apply_kernel_choice()
 sys.argv=['plan_ident.py','dump','/tmp/p$sh','262144','20']; runpy.run_path('bench/dev/plan_ident.py', run_name='__main__')" 2>&1 | $F; done
 python3 bench/dev/plan_ident.py cmp /tmp/p0 /tmp/p1 | tee $OUT/ident.txt
+G="-m bench generate --count 1000000 --batch-size 262144 --shard-size 250000 --cases I II III --planners proposed"
+el generate
+SH=0; [ "$(grep -c " identical " $OUT/ident.txt)" -ge 3 ] && ! grep -q DIFFERENT $OUT/ident.txt && SH=1
+echo "short path for generate: $SH"
+BENCH_KERNEL_LAYOUT=$LT BENCH_SHORT_PATH=$SH run $R $NEW timeout 55 python3 $G --out $OUT/new.jsonl
+run $B $BASE timeout 55 python3 $G --out $OUT/base.jsonl
+[ -n "$M" ] && BENCH_KERNEL_LAYOUT=$LT BENCH_SHORT_PATH=$SH run $M $(cat $M/COMMIT) timeout 55 python3 $G --out $OUT/mid.jsonl
+python3 -m bench compare $OUT/base.jsonl $OUT/new.jsonl | tee $OUT/compare.txt
 el done

@@ -180,23 +180,65 @@ def _kernel_setup(job: dict[str, Any]) -> _KernelSetup:
     return _KernelSetup(mesh, chunk, tg_graph, tg_plan)
 
 
-def _convert_batch(job, n: int, start: int, take: int, out, parts: dict[str, list]) -> float:
-    """Host columns of one batch's device results `out` = (scenes, adj, results), appended to
-    `parts[column]`; returns the seconds spent in motion planning (motion jobs)."""
+CONVERT_ROWS = 4 * PARQUET_OPTIONS["row_group_size"]
+"""Rows converted to Arrow at a time (a whole number of row groups): each slice goes to the
+shard's encoder as soon as it is done, so a batch's conversion overlaps its own encoding."""
+
+
+def _convert_batch(
+    job, n: int, start: int, take: int, out, emit: Callable[[dict, int], None]
+) -> float:
+    """Host columns of one batch's device results `out` = (scenes, adj, results): the device
+    arrays are copied to the host once, then converted `CONVERT_ROWS` rows at a time, each slice
+    passed to `emit(parts, rows)` (`parts[column]`: a list of Arrow arrays); returns the seconds
+    spent in motion planning (motion jobs, converted as one slice)."""
+    seed = job["seed"]
+    runs: list[tuple[tuple[str, str], PlannerSettings]] = job["runs"]
+    scenes, adj, results = out
+    sc = {k: v[:take] for k, v in scenes.to_numpy().items()}
+    adj = np.asarray(adj)[:take]
+    if job.get("motion", "none") != "none":
+        from ._dataset_motion import motion_run_arrays, plan_with_motion_rows
+
+        parts = _scene_parts(job, n, start, 0, take, sc, adj)
+        t_m = time.perf_counter()
+        planned = plan_with_motion_rows(scenes, start, take, seed, n, runs)
+        for ((planner, case), _), rows in zip(runs, planned, strict=True):
+            for name, arr in motion_run_arrays(planner, case, rows, n).items():
+                parts.setdefault(name, []).append(arr)
+        t_m = time.perf_counter() - t_m
+        emit(parts, take)
+        return t_m
+    # Fields read directly: `dataclasses.asdict` deep-copies them on the device, an op queued
+    # behind the next batch's kernels, so the conversion would wait for them.
+    res = [
+        {f.name: np.asarray(getattr(r, f.name))[:take] for f in dataclasses.fields(r)}
+        for r in results
+    ]
+    for a in range(0, take, CONVERT_ROWS):
+        b = min(a + CONVERT_ROWS, take)
+        parts = _scene_parts(job, n, start, a, b, sc, adj)
+        for ((planner, case), _), r in zip(runs, res, strict=True):
+            _run_parts(f"{planner}_{case}", n, {k: v[a:b] for k, v in r.items()}, parts)
+        emit(parts, b - a)
+    return 0.0
+
+
+def _scene_parts(job, n: int, start: int, a: int, b: int, sc: dict, adj: np.ndarray) -> dict:
+    """The scene and T-graph columns of host rows a ... b - 1 of a batch starting at `start`."""
     pa, _ = _pa()
+    parts: dict[str, list] = {}
 
     def add(name, arrow_array):
         parts.setdefault(name, []).append(arrow_array)
 
-    seed = job["seed"]
-    runs: list[tuple[tuple[str, str], PlannerSettings]] = job["runs"]
-    scenes, adj, results = out
+    take = b - a
+    sc = {k: v[a:b] for k, v in sc.items()}
+    adj = adj[a:b]
     iu = np.triu_indices(n + 1, 1)
-    sc = {k: v[:take] for k, v in scenes.to_numpy().items()}
-    adj = np.asarray(adj)[:take]
     bits = adj[:, iu[0], iu[1]]
-    add("seed", pa.array(np.full(take, seed, np.int64)))
-    add("index", pa.array(np.arange(start, start + take, dtype=np.int64)))
+    add("seed", pa.array(np.full(take, job["seed"], np.int64)))
+    add("index", pa.array(np.arange(start + a, start + b, dtype=np.int64)))
     add("n_objects", pa.array(np.full(take, n, np.int16)))
     for name in ("shelf_size", "robot_xy", "camera_xyz", "xy", "radius", "height"):
         add(
@@ -216,38 +258,32 @@ def _convert_batch(job, n: int, start: int, take: int, out, parts: dict[str, lis
     acc = adj[:, n, :n]
     order = np.where(acc, np.arange(n)[None, :], n)
     add("accessible", _ragged(np.sort(order, axis=1), acc.sum(axis=1)))
-    if job.get("motion", "none") != "none":
-        from ._dataset_motion import motion_run_arrays, plan_with_motion_rows
-
-        t_m = time.perf_counter()
-        planned = plan_with_motion_rows(scenes, start, take, seed, n, runs)
-        for ((planner, case), _), rows in zip(runs, planned, strict=True):
-            for name, arr in motion_run_arrays(planner, case, rows, n).items():
-                add(name, arr)
-        return time.perf_counter() - t_m
-    for ((planner, case), _), res in zip(runs, results, strict=True):
-        p = f"{planner}_{case}"
-        # Fields read directly: `dataclasses.asdict` deep-copies them on the device, an op queued
-        # behind the next batch's kernels, so the conversion would wait for them.
-        r = {f.name: np.asarray(getattr(res, f.name))[:take] for f in dataclasses.fields(res)}
-        add(f"{p}_relocations", _ragged(r["executed"], r["n_executed"]))
-        add(f"{p}_success", pa.array(r["success"].astype(bool)))
-        add(f"{p}_n_relocated", pa.array(r["n_executed"].astype(np.int16)))
-        add(f"{p}_initial_plan", _ragged(r["initial_plan"], r["n_initial"]))
-        add(f"{p}_n_revealed", pa.array(r["n_revealed"].astype(np.int16)))
-        add(f"{p}_n_replans", pa.array(r["n_replans"].astype(np.int16)))
-        flags = r["step_flags"]
-        add(f"{p}_step_searched", _ragged((flags & SEARCHED) != 0, r["n_executed"], bool))
-        add(f"{p}_step_replanned", _ragged((flags & REPLANNED) != 0, r["n_executed"], bool))
-        add(f"{p}_revealed_at", _fixed_lists(r["revealed_at"][:, :n].astype(np.int16)))
-    return 0.0
+    return parts
 
 
-def _shard_table(job: dict[str, Any], shard: _Shard, parts: dict[str, list]):
-    """The Arrow table of one shard from its converted batches (one chunk per column)."""
+def _run_parts(p: str, n: int, r: dict, parts: dict) -> None:
+    """The columns of run `p` (planner_case) from its host result fields `r`, into `parts`."""
     pa, _ = _pa()
+
+    def add(name, arrow_array):
+        parts.setdefault(name, []).append(arrow_array)
+
+    add(f"{p}_relocations", _ragged(r["executed"], r["n_executed"]))
+    add(f"{p}_success", pa.array(r["success"].astype(bool)))
+    add(f"{p}_n_relocated", pa.array(r["n_executed"].astype(np.int16)))
+    add(f"{p}_initial_plan", _ragged(r["initial_plan"], r["n_initial"]))
+    add(f"{p}_n_revealed", pa.array(r["n_revealed"].astype(np.int16)))
+    add(f"{p}_n_replans", pa.array(r["n_replans"].astype(np.int16)))
+    flags = r["step_flags"]
+    add(f"{p}_step_searched", _ragged((flags & SEARCHED) != 0, r["n_executed"], bool))
+    add(f"{p}_step_replanned", _ragged((flags & REPLANNED) != 0, r["n_executed"], bool))
+    add(f"{p}_revealed_at", _fixed_lists(r["revealed_at"][:, :n].astype(np.int16)))
+
+
+def _shard_schema(job: dict[str, Any], shard: _Shard):
+    """The Arrow schema of one shard's file, with its `jaxretrieve` metadata."""
     runs = job["runs"]
-    sch = schema([r for r, _ in runs], job.get("motion", "none")).with_metadata(
+    return schema([r for r, _ in runs], job.get("motion", "none")).with_metadata(
         {
             "jaxretrieve": json.dumps(
                 {
@@ -262,25 +298,89 @@ def _shard_table(job: dict[str, Any], shard: _Shard, parts: dict[str, list]):
             )
         }
     )
-    # One contiguous chunk per column: the file's layout depends on the rows only.
-    return pa.Table.from_arrays([pa.concat_arrays(parts[f.name]) for f in sch], schema=sch)
 
 
-def _encode_table(table) -> tuple[bytes, float]:
-    """Parquet bytes of a shard's table (fixed options) and the seconds it took."""
-    pa, pq = _pa()
-    t0 = time.perf_counter()
-    sink = pa.BufferOutputStream()
-    pq.write_table(table, sink, **PARQUET_OPTIONS)
-    return sink.getvalue().to_pybytes(), time.perf_counter() - t0
+class _ShardEncoder:
+    """The Parquet bytes of one shard, encoded on a thread of its own while the shard's later
+    rows are still being computed and converted.
+
+    Rows arrive in order (`add`); each time a whole number of row groups is pending, those rows
+    go, as one contiguous chunk per column, to one `pq.ParquetWriter` with the fixed options
+    (`pq.write_table` is that writer's `write_table` of the whole table): the row groups, pages
+    and footer, and so the bytes, are those of the whole shard's table written at once.
+    """
+
+    def __init__(self, sch):
+        import concurrent.futures as cf
+
+        pa, pq = _pa()
+        self._pa, self._schema = pa, sch
+        opts = dict(PARQUET_OPTIONS)
+        self._group = opts.pop("row_group_size")
+        self._sink = pa.BufferOutputStream()
+        self._writer = pq.ParquetWriter(self._sink, sch, **opts)
+        self._thread = cf.ThreadPoolExecutor(max_workers=1)  # one writer: writes stay in order
+        self._pending: dict[str, list] = {}
+        self._rows = 0
+        self._writes: list = []
+        self._seconds = 0.0
+
+    def add(self, parts: dict[str, list], rows: int) -> None:
+        """Rows after those already added: `parts[column]`, a list of Arrow arrays."""
+        for name, arrays in parts.items():
+            self._pending.setdefault(name, []).extend(arrays)
+        self._rows += rows
+        if self._rows >= self._group:
+            self._submit(self._rows - self._rows % self._group)
+
+    def _submit(self, rows: int) -> None:
+        pa = self._pa
+        cols = [pa.concat_arrays(self._pending[f.name]) for f in self._schema]
+        table = pa.Table.from_arrays([c.slice(0, rows) for c in cols], schema=self._schema)
+        self._pending = {f.name: [c.slice(rows)] for f, c in zip(self._schema, cols, strict=True)}
+        self._rows -= rows
+        self._writes.append(self._thread.submit(self._write, table))
+
+    def _write(self, table) -> None:
+        t0 = time.perf_counter()
+        self._writer.write_table(table, row_group_size=self._group)
+        self._seconds += time.perf_counter() - t0
+
+    def _close(self) -> tuple[bytes, float]:
+        for w in self._writes:
+            w.result()  # a failed write raises here
+        t0 = time.perf_counter()
+        self._writer.close()
+        data = self._sink.getvalue().to_pybytes()
+        return data, self._seconds + time.perf_counter() - t0
+
+    def finish(self):
+        """A future of (the shard's Parquet bytes, seconds spent encoding), once every row is
+        added."""
+        if self._rows:
+            self._submit(self._rows)
+        fut = self._thread.submit(self._close)
+        self._thread.shutdown(wait=False)
+        return fut
+
+    def cancel(self) -> None:
+        """Drops what is not yet written (after a failure elsewhere)."""
+        for w in self._writes:
+            w.cancel()
+        self._thread.shutdown(wait=False, cancel_futures=True)
 
 
-def _shard_tables(
+def _shard_streams(
     job: dict[str, Any], shards: Sequence[_Shard], on_batch: Callable[[int], None] | None = None
 ):
-    """Yields (shard, Arrow table, times) for each shard in order; batch k + 1's kernels are
-    dispatched before batch k is converted on the host, so the device computes while the host
-    converts (the kernels run asynchronously; results are the same as one batch at a time)."""
+    """Yields (shard, future of (Parquet bytes, encode seconds), times) for each shard in order.
+
+    Batch k + 1's kernels are dispatched before batch k is converted on the host, so the device
+    computes while the host converts (the kernels run asynchronously; results are the same as
+    one batch at a time), and each shard's encoder writes its row groups on its own thread as
+    they are converted, so a shard's encoding overlaps the kernels and conversion of its later
+    rows (and of the next shards).
+    """
     setup = _kernel_setup(job)
     chunk = setup.chunk
     batches = [
@@ -298,71 +398,76 @@ def _shard_tables(
         )  # fmt: skip
         return out, time.perf_counter() - t0
 
-    parts: dict[str, list] = {}
+    encoder = None
     times = {"kernel_s": 0.0, "host_s": 0.0}
-    nxt = launch(0) if batches else None
-    for k, (i, start, take) in enumerate(batches):
-        out, t_launch = nxt
-        t0 = time.perf_counter()
-        jax.block_until_ready(out)
-        t1 = time.perf_counter()
-        nxt = launch(k + 1) if k + 1 < len(batches) else None
-        t2 = time.perf_counter()
-        n = shards[i].n_objects
-        t_motion = _convert_batch(job, n, start, take, out, parts)
-        del out
-        # Motion planning counts as planning, not host conversion.
-        times["kernel_s"] += t_launch + (t1 - t0) + t_motion
-        times["host_s"] += time.perf_counter() - t2 - t_motion
-        if on_batch is not None:
-            on_batch(take)
-        if k + 1 == len(batches) or batches[k + 1][0] != i:  # the shard's last batch
-            t3 = time.perf_counter()
-            table = _shard_table(job, shards[i], parts)
-            times["host_s"] += time.perf_counter() - t3
-            yield shards[i], table, times
-            parts, times = {}, {"kernel_s": 0.0, "host_s": 0.0}
+    try:
+        nxt = launch(0) if batches else None
+        for k, (i, start, take) in enumerate(batches):
+            out, t_launch = nxt
+            t0 = time.perf_counter()
+            jax.block_until_ready(out)
+            t1 = time.perf_counter()
+            nxt = launch(k + 1) if k + 1 < len(batches) else None
+            t2 = time.perf_counter()
+            if encoder is None:
+                encoder = _ShardEncoder(_shard_schema(job, shards[i]))
+            n = shards[i].n_objects
+            t_motion = _convert_batch(job, n, start, take, out, encoder.add)
+            del out
+            # Motion planning counts as planning, not host conversion.
+            times["kernel_s"] += t_launch + (t1 - t0) + t_motion
+            times["host_s"] += time.perf_counter() - t2 - t_motion
+            if on_batch is not None:
+                on_batch(take)
+            if k + 1 == len(batches) or batches[k + 1][0] != i:  # the shard's last batch
+                t3 = time.perf_counter()
+                fut = encoder.finish()
+                encoder = None
+                times["host_s"] += time.perf_counter() - t3
+                yield shards[i], fut, times
+                times = {"kernel_s": 0.0, "host_s": 0.0}
+    finally:
+        if encoder is not None:
+            encoder.cancel()
 
 
 def _compute_shard(
     job: dict[str, Any], shard: _Shard, on_batch: Callable[[int], None] | None = None
 ) -> tuple[bytes, dict]:
     """Parquet bytes of one shard and its timings (kernel_s, host_s, serialize_s)."""
-    ((_, table, times),) = list(_shard_tables(job, [shard], on_batch))
-    data, t_ser = _encode_table(table)
+    ((_, fut, times),) = list(_shard_streams(job, [shard], on_batch))
+    data, t_ser = fut.result()
     return data, {**times, "serialize_s": t_ser}
 
 
 ENCODE_THREADS = 4
-"""Shards encoded to Parquet at once by `_run_pipelined` (threads; pyarrow releases the GIL)."""
+"""Finished shards whose encoding `_run_pipelined` lets run on while it computes the next."""
 
 
 def _run_pipelined(job, pending: list[_Shard], finish, bar) -> None:
-    """One process: kernels and host conversion on this thread, Parquet encoding of up to
-    `ENCODE_THREADS` finished shards on a bounded pool at the same time; shards are written
-    (`finish`: file, then manifest) in order as their bytes become ready."""
+    """One process: kernels and host conversion on this thread, each shard's Parquet encoding on
+    a thread of its own as its rows are converted (at most `ENCODE_THREADS` finished shards still
+    encoding at once); shards are written (`finish`: file, then manifest) in order as their bytes
+    become ready."""
     import collections
-    import concurrent.futures as cf
 
-    with cf.ThreadPoolExecutor(max_workers=ENCODE_THREADS) as pool:
-        queue: collections.deque = collections.deque()
+    queue: collections.deque = collections.deque()
 
-        def commit_first() -> None:
-            shard, fut, times = queue.popleft()
-            data, t_ser = fut.result()
-            finish(shard, data, {**times, "serialize_s": t_ser})
+    def commit_first() -> None:
+        shard, fut, times = queue.popleft()
+        data, t_ser = fut.result()
+        finish(shard, data, {**times, "serialize_s": t_ser})
 
-        try:
-            for shard, table, times in _shard_tables(job, pending, bar.advance):
-                queue.append((shard, pool.submit(_encode_table, table), times))
-                del table
-                while queue and (len(queue) > ENCODE_THREADS or queue[0][1].done()):
-                    commit_first()
-            while queue:
+    try:
+        for shard, fut, times in _shard_streams(job, pending, bar.advance):
+            queue.append((shard, fut, times))
+            while queue and (len(queue) > ENCODE_THREADS or queue[0][1].done()):
                 commit_first()
-        finally:
-            for _, fut, _ in queue:
-                fut.cancel()
+        while queue:
+            commit_first()
+    finally:
+        for _, fut, _ in queue:
+            fut.cancel()
 
 
 def _worker_init(parent_pid: int | None = None) -> None:
