@@ -5,6 +5,7 @@
 # on), the short-path plan identity check (PLAN_SHORT=0 vs 1), then generate 1 M (this tree with
 # the short path on if the plans were identical, BASE_DIR, and MID_DIR if given: a third tree).
 export PYTHONUNBUFFERED=1
+# LEAN=1 (a call on little device time): the identity check for Case I only, no MID_DIR run.
 NEW=$1; B=$(cd "$2" && pwd); BASE=$(cat $B/COMMIT); R=$PWD
 M=${3:+$(cd "$3" && pwd)}
 nvidia-smi --query-gpu=name,clocks.max.sm,power.limit --format=csv,noheader  # into the log: $OUT brings back at most 8 files
@@ -30,13 +31,14 @@ run $B $BASE timeout 40 python3 $P --out $OUT/base.jsonl
 BENCH_KERNEL_LAYOUT=$LP BENCH_SHORT_PATH=1 run $R $NEW timeout 45 python3 $P --out $OUT/new_short.jsonl
 python3 -m bench compare $OUT/base.jsonl $OUT/new.jsonl > $OUT/compare.txt 2>&1
 el identity
-for sh in 0 1; do mkdir -p /tmp/p$sh; BENCH_KERNEL_LAYOUT=$LP PLAN_CASES=I,II,III PLAN_SHORT=$sh timeout 50 python3 -c "
+IC=I,II,III; NI=3; [ -n "$LEAN" ] && IC=I && NI=1 && M=
+for sh in 0 1; do mkdir -p /tmp/p$sh; BENCH_KERNEL_LAYOUT=$LP PLAN_CASES=$IC PLAN_SHORT=$sh timeout 50 python3 -c "
 import sys,runpy; from bench.__main__ import apply_kernel_choice; apply_kernel_choice()
 sys.argv=['plan_ident.py','dump','/tmp/p$sh','262144','20']; runpy.run_path('bench/dev/plan_ident.py', run_name='__main__')" 2>&1 | $F; done
 python3 bench/dev/plan_ident.py cmp /tmp/p0 /tmp/p1 | tee $OUT/ident.txt
 G="-m bench generate --count 1000000 --batch-size 262144 --shard-size 250000 --cases I II III --planners proposed"
 el generate
-SH=0; [ "$(grep -c " identical " $OUT/ident.txt)" -ge 3 ] && ! grep -q DIFFERENT $OUT/ident.txt && SH=1
+SH=0; [ "$(grep -c " identical " $OUT/ident.txt)" -ge $NI ] && ! grep -q DIFFERENT $OUT/ident.txt && SH=1
 echo "short path for generate: $SH"
 BENCH_KERNEL_LAYOUT=$LT BENCH_SHORT_PATH=$SH run $R $NEW timeout 55 python3 $G --out $OUT/new.jsonl
 run $B $BASE timeout 55 python3 $G --out $OUT/base.jsonl
