@@ -16,8 +16,10 @@ def main() -> None:
         plan = jr.relocpath(batch, adj)
         robot = scene.n_objects
         accessible = np.flatnonzero(np.asarray(adj)[0, robot, :robot]).tolist()
-        print(f"{rule:>5}: accessible {accessible}, relocate {plan.sequences()[0]} "
-              f"(target {scene.target} last)")
+        print(
+            f"{rule:>5}: accessible {accessible}, relocate {plan.sequences()[0]} "
+            f"(target {scene.target} last)"
+        )
     print(jr.scene_to_json(scene)["objects"][0])
 
 

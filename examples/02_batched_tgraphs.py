@@ -17,8 +17,10 @@ def main(batch_size: int = 4096, n_objects: int = 20) -> None:
         plan = jr.relocpath(scenes, adj)
         ok = np.asarray(plan.reachable)
         k = np.asarray(plan.n_relocated)[ok]
-        print(f"{rule:>5}: {batch_size / dt:,.0f} graphs/s, target reachable in {ok.mean():.1%}, "
-              f"#relocated {k.mean():.2f} (sd {k.std(ddof=1):.2f})")
+        print(
+            f"{rule:>5}: {batch_size / dt:,.0f} graphs/s, target reachable in {ok.mean():.1%}, "
+            f"#relocated {k.mean():.2f} (sd {k.std(ddof=1):.2f})"
+        )
 
 
 if __name__ == "__main__":
