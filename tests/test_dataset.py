@@ -852,8 +852,8 @@ def test_local_ray_processes_exit_after_kill_9(tmp_path):
 # sha256 of the `ref` fixture's shards in format jaxretrieve.dataset/3 as written one batch at a
 # time (commit da172ee, before the pipelined writer): the pipeline (kernels of the next batch
 # during conversion, each shard encoded row group by row group on its own thread) must not change
-# a byte. These shards are one row group each; the encoder tests above cover several. Parquet files name their
-# writer, so the pin holds for this pyarrow only.
+# a byte. These shards are one row group each; the encoder tests below cover several. Parquet
+# files name their writer, so the pin holds for this pyarrow only.
 PINNED_PYARROW = "26.0.1"
 PINNED_SHARDS = dict(
     zip(
