@@ -180,6 +180,11 @@ def _kernel_setup(job: dict[str, Any]) -> _KernelSetup:
     return _KernelSetup(mesh, chunk, tg_graph, tg_plan)
 
 
+def _adder(parts: dict[str, list]) -> Callable[[str, Any], None]:
+    """`add(column, arrow_array)`: appends to `parts[column]`, the column's list of arrays."""
+    return lambda name, arrow_array: parts.setdefault(name, []).append(arrow_array)
+
+
 CONVERT_ROWS = 4 * PARQUET_OPTIONS["row_group_size"]
 """Rows converted to Arrow at a time (a whole number of row groups): each slice goes to the
 shard's encoder as soon as it is done, so a batch's conversion overlaps its own encoding."""
@@ -203,9 +208,10 @@ def _convert_batch(
         parts = _scene_parts(job, n, start, 0, take, sc, adj)
         t_m = time.perf_counter()
         planned = plan_with_motion_rows(scenes, start, take, seed, n, runs)
+        add = _adder(parts)
         for ((planner, case), _), rows in zip(runs, planned, strict=True):
             for name, arr in motion_run_arrays(planner, case, rows, n).items():
-                parts.setdefault(name, []).append(arr)
+                add(name, arr)
         t_m = time.perf_counter() - t_m
         emit(parts, take)
         return t_m
@@ -228,9 +234,7 @@ def _scene_parts(job, n: int, start: int, a: int, b: int, sc: dict, adj: np.ndar
     """The scene and T-graph columns of host rows a ... b - 1 of a batch starting at `start`."""
     pa, _ = _pa()
     parts: dict[str, list] = {}
-
-    def add(name, arrow_array):
-        parts.setdefault(name, []).append(arrow_array)
+    add = _adder(parts)
 
     take = b - a
     sc = {k: v[a:b] for k, v in sc.items()}
@@ -264,9 +268,7 @@ def _scene_parts(job, n: int, start: int, a: int, b: int, sc: dict, adj: np.ndar
 def _run_parts(p: str, n: int, r: dict, parts: dict) -> None:
     """The columns of run `p` (planner_case) from its host result fields `r`, into `parts`."""
     pa, _ = _pa()
-
-    def add(name, arrow_array):
-        parts.setdefault(name, []).append(arrow_array)
+    add = _adder(parts)
 
     add(f"{p}_relocations", _ragged(r["executed"], r["n_executed"]))
     add(f"{p}_success", pa.array(r["success"].astype(bool)))
