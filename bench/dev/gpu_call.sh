@@ -4,14 +4,9 @@
 # Order: obstacle-loop forms (vfh_variants), T-graph, plan_batch Cases I-III (short path off and
 # on), the short-path plan identity check (PLAN_SHORT=0 vs 1), then generate 1 M (this tree with
 # the short path on if the plans were identical, BASE_DIR, and MID_DIR if given: a third tree).
-export PYTHONUNBUFFERED=1
 # LEAN=1 (a call on little device time): the identity check for Case I only, no MID_DIR run.
-NEW=$1; B=$(cd "$2" && pwd); BASE=$(cat $B/COMMIT); R=$PWD
+source "$(dirname "$0")/gpu_common.sh" "$1" "$2"
 M=${3:+$(cd "$3" && pwd)}
-nvidia-smi --query-gpu=name,clocks.max.sm,power.limit --format=csv,noheader  # into the log: $OUT brings back at most 8 files
-F="grep -v ^W\|^I0\|^E0\|^#"
-t0=$(date +%s); el() { echo "## t=$(( $(date +%s) - t0 ))s $*"; }
-run() { d=$1; c=$2; shift 2; (cd $d && BENCH_COMMIT=$c PYTHONPATH=$PWD "$@" 2>&1 | $F); }
 el variants
 BENCH_COMMIT=$NEW timeout 75 python3 -m bench vfh_variants --batch 262144 --n-objects 20 --repeats 10 --rules vfh --layouts reduce kmajor pallas --out $OUT/variants.jsonl 2>&1 | $F
 best() { python3 -c "

@@ -1,12 +1,7 @@
 # The shortest GPU call (about 4 minutes; for a session with little device time left): this tree
 # only, most important first, then the old tree (BASE_DIR) where time is left.
 # Run: bash bench/dev/gpu_call_min.sh NEW_COMMIT BASE_DIR   (JSON lines under $OUT)
-export PYTHONUNBUFFERED=1
-NEW=$1; B=$(cd "$2" && pwd); BASE=$(cat $B/COMMIT); R=$PWD
-nvidia-smi --query-gpu=name,clocks.max.sm,power.limit --format=csv,noheader
-F="grep -v ^W\|^I0\|^E0\|^#"
-t0=$(date +%s); el() { echo "## t=$(( $(date +%s) - t0 ))s $*"; }
-run() { d=$1; c=$2; shift 2; (cd $d && BENCH_COMMIT=$c PYTHONPATH=$PWD "$@" 2>&1 | $F); }
+source "$(dirname "$0")/gpu_common.sh" "$1" "$2"
 el variants
 BENCH_COMMIT=$NEW timeout 70 python3 -m bench vfh_variants --batch 262144 --n-objects 20 --repeats 10 --rules vfh --layouts reduce kmajor pallas --out $OUT/variants.jsonl 2>&1 | $F
 el plan
